@@ -1,0 +1,213 @@
+"""``respilot bench``: per-frame timings and solution quality of respilot's retargeters.
+
+Each benchmark is a function that returns a flat dict with at least ``median_ms``, ``p99_ms``,
+``max_ms`` and ``n``; the runner adds machine information and writes
+``{"machine": {...}, "results": {NAME: {...}}}``. Later capabilities register more names in
+:data:`BENCHMARKS`; the file shape stays the same. Timings are wall-clock on a shared machine: compare
+ratios within one run and quote medians.
+"""
+
+from __future__ import annotations
+
+import datetime
+import json
+import os
+import platform
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from respilot.bench.trajectory import benchmark_trajectory
+from respilot.frames import HandFrame
+from respilot.hands.human import HumanHand
+from respilot.hands.robot import RobotHand
+from respilot.io.atomic import write_text_atomic
+from respilot.optim import SlsqpSolver
+from respilot.retarget.hkvm import HKVMConfig, HKVMRetargeter
+
+
+@dataclass(frozen=True)
+class BenchContext:
+    """What every benchmark gets: the hand, the frames and their seed."""
+
+    hand: RobotHand
+    frames: tuple[HandFrame, ...]
+    seed: int
+    reference_tolerance: float = 1e-12
+
+
+def latency_stats(times_ms: NDArray[np.float64] | list[float]) -> dict[str, float | int]:
+    """Median, p99 and max of per-frame times [ms]."""
+    times = np.asarray(times_ms, dtype=np.float64)
+    return {
+        "median_ms": float(np.median(times)),
+        "p99_ms": float(np.percentile(times, 99)),
+        "max_ms": float(np.max(times)),
+        "mean_ms": float(np.mean(times)),
+        "n": int(times.size),
+    }
+
+
+def _bench_hkvm_solver(context: BenchContext, solver: str) -> dict[str, Any]:
+    config = HKVMConfig.from_preset("hkvm").with_(solver=solver)
+    retargeter = HKVMRetargeter(context.hand, config)
+    for frame in context.frames[:100]:  # warm caches and the interpreter, then start from scratch
+        retargeter.retarget(frame)
+    retargeter.reset()
+
+    n = len(context.frames)
+    times_ms = np.empty(n)
+    evals = np.empty(n, dtype=np.int64)
+    costs = np.empty(n)
+    starts = np.empty((n, context.hand.n_joints))
+    statuses: dict[str, int] = {}
+    clock = time.perf_counter
+    for i, frame in enumerate(context.frames):
+        starts[i] = retargeter.previous_q
+        begin = clock()
+        result = retargeter.retarget(frame)
+        times_ms[i] = (clock() - begin) * 1e3
+        evals[i] = result.n_evals
+        costs[i] = result.cost
+        statuses[str(result.status)] = statuses.get(str(result.status), 0) + 1
+
+    # Reference: the same problem from the same warm start, solved by SLSQP to a tight tolerance.
+    reference = SlsqpSolver(
+        context.hand.lower_rad,
+        context.hand.upper_rad,
+        ftol_rel=context.reference_tolerance,
+        xtol_rel=0.0,
+        max_evals=5000,
+    )
+    reference_retargeter = HKVMRetargeter(context.hand, config.with_(time_budget_ms=None))
+    excess = np.empty(n)
+    for i, frame in enumerate(context.frames):
+        vectors = reference_retargeter.vectors.human(reference_retargeter.human_keypoints(frame))
+        report = reference_retargeter.solve(vectors, starts[i], slsqp=reference)
+        excess[i] = costs[i] - report.value
+    return {
+        **latency_stats(times_ms),
+        "evals_median": float(np.median(evals)),
+        "evals_p99": float(np.percentile(evals, 99)),
+        "cost_median": float(np.median(costs)),
+        "excess_cost_median": float(np.median(excess)),
+        "excess_cost_max": float(np.max(excess)),
+        "excess_cost_min": float(np.min(excess)),
+        "reference": f"NLopt LD_SLSQP ftol_rel={context.reference_tolerance:g} from the same warm start",
+        "solver": solver,
+        "statuses": statuses,
+    }
+
+
+def bench_hkvm(context: BenchContext) -> dict[str, Any]:
+    """HKVM per frame with the default (projected Newton) solver."""
+    return _bench_hkvm_solver(context, "newton")
+
+
+def bench_hkvm_slsqp(context: BenchContext) -> dict[str, Any]:
+    """HKVM per frame with the paper's solver (NLopt SLSQP, preset tolerances)."""
+    return _bench_hkvm_solver(context, "slsqp")
+
+
+BENCHMARKS: dict[str, Callable[[BenchContext], dict[str, Any]]] = {
+    "hkvm": bench_hkvm,
+    "hkvm_slsqp": bench_hkvm_slsqp,
+}
+"""Benchmark name -> function. Names are the keys of the JSON ``results``."""
+
+
+def _package_version(name: str) -> str:
+    try:
+        return metadata.version(name)
+    except metadata.PackageNotFoundError:
+        return "not installed"
+
+
+def machine_info() -> dict[str, Any]:
+    """What the numbers were measured on."""
+    cpu = platform.processor() or "unknown"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    affinity = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    return {
+        "cpu": cpu,
+        "cores": os.cpu_count(),
+        "cores_available": affinity,
+        "platform": platform.platform(),
+        "python": sys.version.split()[0],
+        "numpy": np.__version__,
+        "pin": _package_version("pin"),
+        "nlopt": _package_version("nlopt"),
+        "respilot": _package_version("respilot"),
+        "date_utc": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+    }
+
+
+def run_benchmarks(
+    *,
+    names: list[str] | None = None,
+    n_frames: int = 2000,
+    seed: int = 0,
+    hand: RobotHand | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> dict[str, Any]:
+    """Run the named benchmarks (all by default) and return the JSON-ready report."""
+    selected = list(BENCHMARKS) if not names else names
+    unknown = [name for name in selected if name not in BENCHMARKS]
+    if unknown:
+        from respilot.errors import UnknownNameError
+
+        raise UnknownNameError("benchmark", unknown[0], BENCHMARKS)
+    hand = hand if hand is not None else RobotHand.load("allegro_right")
+    human = HumanHand()
+    t_s, angles = benchmark_trajectory(n_frames, seed, hand=human)
+    keypoints = human.keypoints(angles)
+    frames = tuple(HandFrame(float(t), a, k) for t, a, k in zip(t_s, angles, keypoints, strict=True))
+    context = BenchContext(hand=hand, frames=frames, seed=seed)
+    results: dict[str, Any] = {}
+    for name in selected:
+        if progress is not None:
+            progress(name)
+        results[name] = BENCHMARKS[name](context)
+    return {
+        "machine": machine_info(),
+        "trajectory": {"n_frames": n_frames, "seed": seed, "rate_hz": 100.0, "hand": hand.name},
+        "results": results,
+    }
+
+
+def format_report(report: dict[str, Any]) -> str:
+    """A plain-text table of a report."""
+    lines = [
+        f"machine: {report['machine']['cpu']} ({report['machine']['cores_available']} cores), "
+        f"python {report['machine']['python']}, pin {report['machine']['pin']}, nlopt {report['machine']['nlopt']}",
+        f"trajectory: {report['trajectory']['n_frames']} frames, seed {report['trajectory']['seed']}",
+        f"{'name':<16}{'median ms':>11}{'p99 ms':>10}{'max ms':>10}{'n':>7}  extra",
+    ]
+    for name, result in report["results"].items():
+        extra = ", ".join(
+            f"{key}={value:.3g}" if isinstance(value, float) else f"{key}={value}"
+            for key, value in result.items()
+            if key not in {"median_ms", "p99_ms", "max_ms", "mean_ms", "n", "reference"}
+        )
+        lines.append(
+            f"{name:<16}{result['median_ms']:>11.4f}{result['p99_ms']:>10.4f}{result['max_ms']:>10.4f}{result['n']:>7}  {extra}"
+        )
+    return "\n".join(lines)
+
+
+def write_report(report: dict[str, Any], path: str | Path) -> None:
+    """Write a report as JSON, atomically."""
+    write_text_atomic(path, json.dumps(report, indent=2) + "\n")

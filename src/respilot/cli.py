@@ -1,0 +1,159 @@
+"""The ``respilot`` command.
+
+    respilot bench [--json PATH] [--frames N] [--seed S] [--only NAME ...]
+    respilot retarget IN.npz --out OUT.npz [--method hkvm] [--hand NAME | --urdf PATH --hand-yaml PATH]
+    respilot hands
+
+Errors from bad input are printed as one line naming what was wrong, with exit status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from respilot import __version__
+from respilot.errors import InvalidInputError, RespilotError
+from respilot.progress import Progress
+
+PROGRESS_MIN_FRAMES = 200
+
+
+def _load_hand(args: argparse.Namespace):  # type: ignore[no-untyped-def]
+    from respilot.hands.robot import RobotHand
+
+    if args.urdf or args.hand_yaml:
+        if not (args.urdf and args.hand_yaml):
+            raise InvalidInputError("--urdf and --hand-yaml go together")
+        return RobotHand.from_files(args.urdf, args.hand_yaml)
+    return RobotHand.load(args.hand)
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from respilot.bench.runner import format_report, run_benchmarks, write_report
+
+    hand = _load_hand(args)
+    report = run_benchmarks(
+        names=args.only,
+        n_frames=args.frames,
+        seed=args.seed,
+        hand=hand,
+        progress=lambda name: print(f"running {name} ...", file=sys.stderr, flush=True),
+    )
+    print(format_report(report))
+    if args.json:
+        write_report(report, args.json)
+        print(f"wrote {args.json}", file=sys.stderr)
+    return 0
+
+
+def _cmd_retarget(args: argparse.Namespace) -> int:
+    from respilot.io.recording import load_recording, save_retargeted
+    from respilot.retarget.base import Status
+    from respilot.retarget.registry import build_retargeter
+
+    recording = load_recording(args.input)
+    hand = _load_hand(args)
+    retargeter = build_retargeter(args.method, hand, preset=args.preset)
+    n = len(recording)
+    q = np.empty((n, hand.n_joints))
+    cost = np.empty(n)
+    time_ms = np.empty(n)
+    status: list[str] = []
+    held = 0
+    enabled = not args.no_progress and n >= PROGRESS_MIN_FRAMES
+    with Progress(n, f"retarget {args.method}", enabled=enabled) as bar:
+        for i in range(n):
+            try:
+                frame = recording.frame(i, side=args.side)
+            except InvalidInputError as error:
+                if args.on_bad_frame == "error":
+                    raise InvalidInputError(f"{args.input}: frame {i}: {error}") from None
+                q[i] = q[i - 1] if i else hand.clip(np.zeros(hand.n_joints))
+                cost[i], time_ms[i] = np.nan, 0.0
+                status.append(str(Status.HELD))
+                held += 1
+                bar.update()
+                continue
+            result = retargeter.retarget(frame)
+            q[i], cost[i], time_ms[i] = result.q, result.cost, result.time_ms
+            status.append(str(result.status))
+            bar.update()
+    save_retargeted(
+        args.out, q=q, joint_names=hand.joint_names, status=status, cost=cost, time_ms=time_ms,
+        t_s=recording.t_s, method=args.method,
+    )
+    summary = f"retargeted {n} frames with {args.method}: median {np.median(time_ms):.3f} ms/frame"
+    if held:
+        summary += f", {held} bad frames held at the previous command"
+    print(f"{summary}; wrote {args.out}")
+    return 0
+
+
+def _cmd_hands(args: argparse.Namespace) -> int:
+    from respilot.hands.robot import RobotHand, builtin_hands
+
+    for name in builtin_hands():
+        hand = RobotHand.load(name)
+        fingers = ", ".join(f"{finger}={len(range(*s.indices(hand.n_joints)))}" for finger, s in hand.fingers.items())
+        print(f"{name}: {hand.n_joints} joints ({fingers}); keypoints: {', '.join(hand.keypoint_names)}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from respilot.bench.runner import BENCHMARKS
+
+    parser = argparse.ArgumentParser(prog="respilot", description="Retarget a human hand to a robot hand (ResPilot).")
+    parser.add_argument("--version", action="version", version=f"respilot {__version__}")
+    commands = parser.add_subparsers(dest="command", required=True)
+
+    def add_hand_options(command: argparse.ArgumentParser) -> None:
+        command.add_argument("--hand", default="allegro_right", help="built-in robot hand (default: allegro_right)")
+        command.add_argument("--urdf", type=Path, help="URDF of another hand (with --hand-yaml)")
+        command.add_argument("--hand-yaml", type=Path, help="hand description YAML of another hand (with --urdf)")
+
+    bench = commands.add_parser("bench", help="time the retargeters on a seeded 2,000-frame trajectory")
+    bench.add_argument("--json", type=Path, help="write the results as JSON to this path")
+    bench.add_argument("--frames", type=int, default=2000, help="trajectory length (default: 2000)")
+    bench.add_argument("--seed", type=int, default=0, help="trajectory seed (default: 0)")
+    bench.add_argument("--only", nargs="+", choices=sorted(BENCHMARKS), help="run only these benchmarks")
+    add_hand_options(bench)
+    bench.set_defaults(run=_cmd_bench)
+
+    retarget = commands.add_parser("retarget", help="retarget a recorded sequence (.npz) offline")
+    retarget.add_argument("input", type=Path, help="recording with keypoints (T,21,3) [m] and/or glove_angles (T,20) [rad]")
+    retarget.add_argument("--out", type=Path, required=True, help="output .npz (q, joint_names, status, cost, time_ms, t)")
+    retarget.add_argument("--method", default="hkvm", help="retargeting method (default: hkvm)")
+    retarget.add_argument("--preset", type=Path, help="preset YAML overriding the method's shipped preset")
+    retarget.add_argument("--side", choices=("right", "left"), default="right", help="which hand the keypoints show")
+    retarget.add_argument(
+        "--on-bad-frame",
+        choices=("error", "hold"),
+        default="error",
+        help="a frame with NaN/out-of-range data: stop with an error (default) or hold the previous command",
+    )
+    retarget.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_hand_options(retarget)
+    retarget.set_defaults(run=_cmd_retarget)
+
+    hands = commands.add_parser("hands", help="list the built-in robot hands")
+    hands.set_defaults(run=_cmd_hands)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.run(args))
+    except RespilotError as error:
+        print(f"respilot {args.command}: error: {error}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

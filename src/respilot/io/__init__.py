@@ -1,0 +1,1 @@
+"""Reading and writing operator recordings and results."""

@@ -1,0 +1,117 @@
+"""Recorded operator sequences (``.npz``) in, retargeted robot sequences out.
+
+Input: ``keypoints`` (T, 21, 3) [m], MediaPipe order, any frame (canonicalised per frame), and/or
+``glove_angles`` (T, 20) [rad], glove order; optionally ``t`` (T,) [s]. Output: ``q`` (T, n) in the
+hand's joint order, ``joint_names``, per-frame ``status``, ``cost``, ``time_ms``, plus ``t`` and
+``method``. Used by ``respilot retarget``.
+"""
+
+from __future__ import annotations
+
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from respilot.errors import InvalidInputError
+from respilot.frames import N_KEYPOINTS, HandFrame, canonicalize_keypoints
+from respilot.glove import N_GLOVE_ANGLES
+from respilot.io.atomic import write_atomic
+
+DEFAULT_RATE_HZ = 100.0
+
+
+@dataclass(frozen=True)
+class Recording:
+    """A validated operator sequence. ``keypoints_m`` are as recorded (any frame)."""
+
+    t_s: NDArray[np.float64]
+    keypoints_m: NDArray[np.float64] | None
+    glove_angles_rad: NDArray[np.float64] | None
+
+    def __len__(self) -> int:
+        return int(self.t_s.shape[0])
+
+    def frame(self, i: int, *, side: str = "right") -> HandFrame:
+        """Frame ``i`` as a HandFrame (keypoints canonicalised); raises InvalidInputError on bad data."""
+        angles = None if self.glove_angles_rad is None else self.glove_angles_rad[i]
+        keypoints = None
+        if self.keypoints_m is not None:
+            keypoints = canonicalize_keypoints(self.keypoints_m[i], side=side)
+        return HandFrame(float(self.t_s[i]), angles, keypoints)
+
+
+def load_recording(path: str | Path) -> Recording:
+    """Read and check a recording; every error names the file and the offending array."""
+    path = Path(path)
+    try:
+        archive = np.load(path, allow_pickle=False)
+    except FileNotFoundError:
+        raise InvalidInputError(f"recording {path} does not exist") from None
+    except (OSError, ValueError, zipfile.BadZipFile) as error:
+        raise InvalidInputError(f"recording {path} is not a readable .npz file: {error}") from None
+    with archive:
+        names = set(archive.files)
+        if not names & {"keypoints", "glove_angles"}:
+            raise InvalidInputError(f"recording {path} has neither 'keypoints' nor 'glove_angles' (it has: {sorted(names)})")
+        keypoints = _float_array(archive, "keypoints", path) if "keypoints" in names else None
+        angles = _float_array(archive, "glove_angles", path) if "glove_angles" in names else None
+        t_s = _float_array(archive, "t", path) if "t" in names else None
+    lengths = set()
+    if keypoints is not None:
+        if keypoints.ndim != 3 or keypoints.shape[1:] != (N_KEYPOINTS, 3):
+            raise InvalidInputError(f"{path}: keypoints must have shape (T, {N_KEYPOINTS}, 3), got {keypoints.shape}")
+        lengths.add(keypoints.shape[0])
+    if angles is not None:
+        if angles.ndim != 2 or angles.shape[1] != N_GLOVE_ANGLES:
+            raise InvalidInputError(f"{path}: glove_angles must have shape (T, {N_GLOVE_ANGLES}), got {angles.shape}")
+        lengths.add(angles.shape[0])
+    if len(lengths) != 1:
+        raise InvalidInputError(f"{path}: keypoints and glove_angles have different lengths {sorted(lengths)}")
+    (n,) = lengths
+    if n == 0:
+        raise InvalidInputError(f"{path}: the recording has no frames")
+    if t_s is None:
+        t_s = np.arange(n) / DEFAULT_RATE_HZ
+    elif t_s.shape != (n,):
+        raise InvalidInputError(f"{path}: t must have shape ({n},), got {t_s.shape}")
+    elif not np.isfinite(t_s).all():
+        raise InvalidInputError(f"{path}: t has non-finite values (first at frame {int(np.flatnonzero(~np.isfinite(t_s))[0])})")
+    return Recording(t_s, keypoints, angles)
+
+
+def _float_array(archive: np.lib.npyio.NpzFile, key: str, path: Path) -> NDArray[np.float64]:
+    try:
+        return np.asarray(archive[key], dtype=np.float64)
+    except (TypeError, ValueError) as error:
+        raise InvalidInputError(f"{path}: {key} is not numeric: {error}") from None
+
+
+def save_retargeted(
+    path: str | Path,
+    *,
+    q: NDArray[np.float64],
+    joint_names: tuple[str, ...],
+    status: list[str],
+    cost: NDArray[np.float64],
+    time_ms: NDArray[np.float64],
+    t_s: NDArray[np.float64],
+    method: str,
+) -> None:
+    """Write a retargeted sequence atomically."""
+
+    def write(file: object) -> None:
+        np.savez(
+            file,  # type: ignore[arg-type]
+            q=q,
+            joint_names=np.array(joint_names),
+            status=np.array(status),
+            cost=cost,
+            time_ms=time_ms,
+            t=t_s,
+            method=np.array(method),
+        )
+
+    write_atomic(path, write)

@@ -1,0 +1,59 @@
+"""The retargeter contract: a `HandFrame` in, a `RetargetResult` out.
+
+Every retargeter (HKVM here; Joint, IK, DexPilot, the learned and residual ones later) is a
+:class:`Retargeter`: it holds the state that time needs (warm start), and whatever its solver does,
+the configuration it returns is finite and inside the hand's joint limits. Why a result is what it is
+travels with it in :attr:`RetargetResult.status`.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from typing import ClassVar, NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+from respilot.frames import HandFrame
+from respilot.hands.robot import RobotHand
+from respilot.optim.report import Status
+
+__all__ = ["RetargetResult", "Retargeter", "Status"]
+
+
+class RetargetResult(NamedTuple):
+    """One retargeted frame.
+
+    Attributes:
+        q: (n,) robot configuration [rad] in the hand's declared joint order; finite, within limits.
+        status: how the solve ended.
+        cost: objective value at ``q`` (method-specific units; NaN when the method has none).
+        n_evals: objective evaluations used.
+        time_ms: wall time of the retarget call [ms].
+        message: detail for a non-converged status ("" otherwise).
+    """
+
+    q: NDArray[np.float64]
+    status: Status
+    cost: float
+    n_evals: int
+    time_ms: float
+    message: str = ""
+
+
+class Retargeter(ABC):
+    """Maps operator frames to robot configurations, one frame at a time."""
+
+    name: ClassVar[str]
+    """Method name as used by ``respilot retarget --method``."""
+
+    def __init__(self, hand: RobotHand) -> None:
+        self.hand = hand
+
+    @abstractmethod
+    def retarget(self, frame: HandFrame) -> RetargetResult:
+        """Retarget one frame (uses and updates the warm-start state)."""
+
+    @abstractmethod
+    def reset(self) -> None:
+        """Forget the history: the next frame starts as the first one did."""

@@ -1,0 +1,22 @@
+# HKVM base retargeter (ResPilot paper eq. 1) with the paper's settings.
+method: hkvm
+hand: allegro_right
+beta: 1.6               # human -> robot vector scale
+gamma: 0.0025           # weight of ||q||^2 (biases toward the open hand)
+vectors:                # (origin, target) robot keypoints; the vector is target - origin
+  - [index_tip, thumb_tip]
+  - [middle_tip, thumb_tip]
+  - [ring_tip, thumb_tip]
+  - [middle_tip, index_tip]
+  - [ring_tip, index_tip]
+  - [ring_tip, middle_tip]
+  - [wrist, thumb_tip]
+  - [wrist, index_tip]
+  - [wrist, middle_tip]
+  - [wrist, ring_tip]
+solver: newton          # newton (fast, exact Hessian) or slsqp (NLopt LD_SLSQP, the paper's solver)
+time_budget_ms: 100     # per-frame cap, as in the paper; null for none
+cold_start_both_solvers: true   # first frame: run newton and slsqp, keep the lower cost (picks the basin)
+newton: {decrease_tol: 1.0e-10, gradient_tol: 1.0e-9, max_evals: 30}
+slsqp: {ftol_rel: 1.0e-6, xtol_rel: 0.0, max_evals: 200}
+human_hand: {length_m: 0.19, breadth_m: 0.085}   # human model for frames that carry only glove angles

@@ -1,0 +1,70 @@
+"""Keypoint vectors: pairs of keypoints whose difference vectors HKVM and DexPilot match.
+
+A vector "a -> b" is ``p_b - p_a``, on the robot from its named keypoints, on the human from the
+corresponding MediaPipe keypoints (declared per robot keypoint in the hand description). The pairs are
+given by robot keypoint names, so nothing here is specific to one hand.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+from respilot.errors import ConfigError
+from respilot.frames import keypoint_index
+from respilot.hands.robot import RobotHand
+
+DEXPILOT_VECTORS: tuple[tuple[str, str], ...] = (
+    ("index_tip", "thumb_tip"),
+    ("middle_tip", "thumb_tip"),
+    ("ring_tip", "thumb_tip"),
+    ("middle_tip", "index_tip"),
+    ("ring_tip", "index_tip"),
+    ("ring_tip", "middle_tip"),
+    ("wrist", "thumb_tip"),
+    ("wrist", "index_tip"),
+    ("wrist", "middle_tip"),
+    ("wrist", "ring_tip"),
+)
+"""The 10 DexPilot vectors: finger -> thumb, finger -> finger, wrist -> tip (origin, target)."""
+
+
+class KeypointVectors:
+    """A set of keypoint vectors on one robot hand and the matching human ones.
+
+    Attributes:
+        pairs: the (origin, target) robot keypoint names.
+        incidence: (V, K) matrix with +1 at each vector's target keypoint and -1 at its origin, so that
+            ``incidence @ positions`` is the (V, 3) array of robot vectors.
+    """
+
+    def __init__(self, hand: RobotHand, pairs: Sequence[tuple[str, str]] = DEXPILOT_VECTORS) -> None:
+        if not pairs:
+            raise ConfigError("at least one keypoint vector is needed")
+        self.pairs = tuple((str(a), str(b)) for a, b in pairs)
+        for origin, target in self.pairs:
+            if origin == target:
+                raise ConfigError(f"keypoint vector {origin} -> {target} has the same origin and target")
+        self.incidence = np.zeros((len(self.pairs), len(hand.keypoint_names)))
+        human_origin, human_target = [], []
+        for v, (origin, target) in enumerate(self.pairs):
+            self.incidence[v, hand.keypoint_index(origin)] -= 1.0
+            self.incidence[v, hand.keypoint_index(target)] += 1.0
+            human_origin.append(keypoint_index(hand.human_keypoint(origin)))
+            human_target.append(keypoint_index(hand.human_keypoint(target)))
+        self._human_origin = np.array(human_origin)
+        self._human_target = np.array(human_target)
+
+    def __len__(self) -> int:
+        return len(self.pairs)
+
+    def human(self, keypoints_palm_m: NDArray[np.float64]) -> NDArray[np.float64]:
+        """(V, 3) human vectors [m] from (21, 3) (or (N, 21, 3) -> (N, V, 3)) canonical keypoints."""
+        points = np.asarray(keypoints_palm_m)
+        return points[..., self._human_target, :] - points[..., self._human_origin, :]
+
+    def robot(self, positions_m: NDArray[np.float64]) -> NDArray[np.float64]:
+        """(V, 3) robot vectors [m] from (K, 3) keypoint positions."""
+        return self.incidence @ positions_m
