@@ -84,8 +84,14 @@ def _cmd_retarget(args: argparse.Namespace) -> int:
             status.append(str(result.status))
             bar.update()
     save_retargeted(
-        args.out, q=q, joint_names=hand.joint_names, status=status, cost=cost, time_ms=time_ms,
-        t_s=recording.t_s, method=args.method,
+        args.out,
+        q=q,
+        joint_names=hand.joint_names,
+        status=status,
+        cost=cost,
+        time_ms=time_ms,
+        t_s=recording.t_s,
+        method=args.method,
     )
     summary = f"retargeted {n} frames with {args.method}: median {np.median(time_ms):.3f} ms/frame"
     if held:

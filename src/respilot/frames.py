@@ -99,7 +99,9 @@ def palm_frame_rotation(keypoints_m: object, *, side: str = "right") -> NDArray[
     y = lateral - np.sum(lateral * z, axis=-1, keepdims=True) * z
     y_norm = np.linalg.norm(y, axis=-1, keepdims=True)
     if np.any(y_norm < 1e-6 * z_norm):
-        raise InvalidInputError("keypoints are degenerate: the ring MCP -> index MCP line is parallel to the wrist -> middle MCP line")
+        raise InvalidInputError(
+            "keypoints are degenerate: the ring MCP -> index MCP line is parallel to the wrist -> middle MCP line"
+        )
     y = y / y_norm
     x = np.cross(y, z) if side == "right" else np.cross(z, y)
     return np.stack([x, y, z], axis=-1)

@@ -25,9 +25,7 @@ THUMB_CHANNELS: tuple[str, ...] = ("cmc_spread", "cmc_flex", "mcp_flex", "ip_fle
 FINGER_CHANNELS: tuple[str, ...] = ("mcp_spread", "mcp_flex", "pip_flex", "dip_flex")
 
 GLOVE_CHANNELS: tuple[str, ...] = tuple(
-    f"{digit}_{channel}"
-    for digit in DIGITS
-    for channel in (THUMB_CHANNELS if digit == "thumb" else FINGER_CHANNELS)
+    f"{digit}_{channel}" for digit in DIGITS for channel in (THUMB_CHANNELS if digit == "thumb" else FINGER_CHANNELS)
 )
 """The 20 channel names in glove order, e.g. ``thumb_cmc_spread`` ... ``pinky_dip_flex``."""
 

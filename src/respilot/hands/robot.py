@@ -68,7 +68,9 @@ class RobotHand:
         upper = np.empty(len(description.joint_names))
         for i, name in enumerate(description.joint_names):
             if not model.existJointName(name):
-                raise ModelError(f"hand {description.name!r} declares joint {name!r}, which URDF {urdf} lacks; it has: {', '.join(pin_joints)}")
+                raise ModelError(
+                    f"hand {description.name!r} declares joint {name!r}, which URDF {urdf} lacks; it has: {', '.join(pin_joints)}"
+                )
             joint_id = model.getJointId(name)
             if model.nqs[joint_id] != 1 or model.nvs[joint_id] != 1:
                 raise ModelError(f"joint {name!r} of {urdf} is not a 1-DoF revolute/prismatic joint")
@@ -121,7 +123,7 @@ class RobotHand:
         self._moving_sel = _as_slice(self._moving)
         self._fixed_sel = _as_slice(self._fixed)
         # support[k, 0, j] = 1 when joint j (declared order) moves keypoint k.
-        supported_by = [set() for _ in self._frame_ids]
+        supported_by: list[set[int]] = [set() for _ in self._frame_ids]
         for k, fid in enumerate(self._frame_ids):
             walker = model.frames[fid].parentJoint
             while walker != 0:
@@ -202,7 +204,11 @@ class RobotHand:
         """The human keypoint (MediaPipe name) a robot keypoint corresponds to."""
         spec = self.description.keypoints[self.keypoint_index(keypoint)]
         if spec.human is None:
-            raise UnknownNameError(f"human counterpart of robot keypoint {keypoint!r} (none declared); robot keypoints with one", keypoint, [s.name for s in self.description.keypoints if s.human])
+            raise UnknownNameError(
+                f"human counterpart of robot keypoint {keypoint!r} (none declared); robot keypoints with one",
+                keypoint,
+                [s.name for s in self.description.keypoints if s.human],
+            )
         return spec.human
 
     # --------------------------------------------------------------------------------------- limits

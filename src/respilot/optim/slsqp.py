@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 
 import nlopt
 import numpy as np
@@ -57,17 +58,14 @@ class SlsqpSolver:
     def solve(self, fg: ValueAndGradient, x0: NDArray[np.float64], *, deadline_s: float | None = None) -> SolveReport:
         """Run from ``x0`` (clipped into the box); ``deadline_s`` is a ``time.perf_counter()`` instant."""
         best_x = np.clip(x0, self.lower, self.upper)
-        best = [np.inf, best_x.copy(), 0]
+        best = _Best(np.inf, best_x.copy(), 0)
 
         def objective(x: NDArray[np.float64], gradient: NDArray[np.float64]) -> float:
-            if gradient.size:
-                value = fg(x, gradient)
-            else:
-                value = fg(x, np.empty_like(x))
-            best[2] = int(best[2]) + 1
-            if value < best[0]:
-                best[0] = value
-                best[1][:] = x
+            value = fg(x, gradient if gradient.size else np.empty_like(x))
+            best.n_evals += 1
+            if value < best.value:
+                best.value = value
+                best.x[:] = x
             return value
 
         self._opt.set_min_objective(objective)
@@ -87,8 +85,15 @@ class SlsqpSolver:
             status, message = Status.ROUNDOFF, "NLopt: roundoff limited"
         except (RuntimeError, ValueError) as error:
             status, message = Status.HELD, f"NLopt failed: {error}"
-        x = np.asarray(best[1])
-        value = float(best[0])
-        if not np.isfinite(value):
+        if not np.isfinite(best.value):
             status, message = Status.HELD, message or "no finite objective value was seen"
-        return SolveReport(x, value, status, int(best[2]), message)
+        return SolveReport(best.x, float(best.value), status, best.n_evals, message)
+
+
+@dataclass
+class _Best:
+    """The best point seen during one solve."""
+
+    value: float
+    x: NDArray[np.float64]
+    n_evals: int

@@ -14,11 +14,12 @@ from typing import ClassVar, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
+from respilot.errors import MissingInputError
 from respilot.frames import HandFrame
 from respilot.hands.robot import RobotHand
 from respilot.optim.report import Status
 
-__all__ = ["RetargetResult", "Retargeter", "Status"]
+__all__ = ["RetargetResult", "Retargeter", "Status", "require_glove_angles"]
 
 
 class RetargetResult(NamedTuple):
@@ -57,3 +58,12 @@ class Retargeter(ABC):
     @abstractmethod
     def reset(self) -> None:
         """Forget the history: the next frame starts as the first one did."""
+
+
+def require_glove_angles(frame: HandFrame, method: str) -> NDArray[np.float64]:
+    """The frame's glove angles, or a MissingInputError saying that ``method`` needs them."""
+    if frame.glove_angles_rad is None:
+        raise MissingInputError(
+            f"retargeting method {method!r} needs glove angles, but the frame at t={frame.timestamp_s:g} s carries only keypoints"
+        )
+    return frame.glove_angles_rad

@@ -25,7 +25,7 @@ from respilot.frames import HandFrame
 from respilot.hands.human import HumanHand
 from respilot.hands.robot import RobotHand
 from respilot.optim import BoxNewton, SlsqpSolver, SolveReport
-from respilot.retarget.base import RetargetResult, Retargeter, Status
+from respilot.retarget.base import Retargeter, RetargetResult, Status
 from respilot.retarget.hkvm_objective import HKVMObjective
 from respilot.retarget.presets import check_keys, load_preset_dict
 from respilot.retarget.vectors import DEXPILOT_VECTORS, KeypointVectors
@@ -155,8 +155,11 @@ class HKVMRetargeter(Retargeter):
         self.human_hand = HumanHand(self.config.human_hand_length_m, self.config.human_hand_breadth_m)
         newton, slsqp = self.config.newton, self.config.slsqp
         self._newton = BoxNewton(
-            hand.lower_rad, hand.upper_rad,
-            decrease_tol=newton.decrease_tol, gradient_tol=newton.gradient_tol, max_evals=newton.max_evals,
+            hand.lower_rad,
+            hand.upper_rad,
+            decrease_tol=newton.decrease_tol,
+            gradient_tol=newton.gradient_tol,
+            max_evals=newton.max_evals,
         )
         self._slsqp = SlsqpSolver(
             hand.lower_rad, hand.upper_rad, ftol_rel=slsqp.ftol_rel, xtol_rel=slsqp.xtol_rel, max_evals=slsqp.max_evals
@@ -185,7 +188,9 @@ class HKVMRetargeter(Retargeter):
         human_vectors = self.vectors.human(self.human_keypoints(frame))
         report = self.solve(human_vectors, self._q_previous, start_s=start)
         if self._cold and self.config.cold_start_both_solvers:
-            other = self.solve(human_vectors, self._q_previous, solver="slsqp" if self.config.solver == "newton" else "newton", start_s=start)
+            other = self.solve(
+                human_vectors, self._q_previous, solver="slsqp" if self.config.solver == "newton" else "newton", start_s=start
+            )
             if other.status is not Status.HELD and other.value < report.value:
                 report = other._replace(n_evals=report.n_evals + other.n_evals)
             else:

@@ -63,9 +63,7 @@ class HKVMObjective:
         gradient_out *= 2.0
         return float(np.vdot(residual, residual) + self.gamma * np.dot(q, q))
 
-    def value_gradient_hessian(
-        self, q: NDArray[np.float64]
-    ) -> tuple[float, NDArray[np.float64], NDArray[np.float64]]:
+    def value_gradient_hessian(self, q: NDArray[np.float64]) -> tuple[float, NDArray[np.float64], NDArray[np.float64]]:
         """C(q), its (n,) gradient and exact (n, n) Hessian."""
         positions, jacobians, axes = self._positions, self._jacobians, self._axes
         self.hand.keypoint_kinematics_into(q, positions, jacobians, axes)

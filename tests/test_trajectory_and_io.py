@@ -1,0 +1,62 @@
+"""The benchmark trajectory, atomic writes and the progress bar."""
+
+from __future__ import annotations
+
+import io
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from respilot.bench.trajectory import FIST, OPEN, SPREAD, benchmark_trajectory
+from respilot.glove import HUMAN_RANGE_RAD
+from respilot.hands.human import HumanHand
+from respilot.io.atomic import write_atomic, write_text_atomic
+from respilot.progress import Progress
+
+
+def test_trajectory_is_seeded_smooth_and_human() -> None:
+    t, angles = benchmark_trajectory(2000, seed=0)
+    _, angles_again = benchmark_trajectory(2000, seed=0)
+    np.testing.assert_array_equal(angles, angles_again)
+    assert not np.array_equal(angles, benchmark_trajectory(2000, seed=1)[1])
+    assert angles.shape == (2000, 20) and t.shape == (2000,)
+    np.testing.assert_allclose(np.diff(t), 0.01)
+    assert (angles >= HUMAN_RANGE_RAD[:, 0] - 1e-12).all() and (angles <= HUMAN_RANGE_RAD[:, 1] + 1e-12).all()
+    assert np.abs(np.diff(angles, axis=0)).max() < np.deg2rad(5.0)  # no jumps between 100 Hz frames
+
+
+def test_trajectory_visits_every_pose() -> None:
+    _, angles = benchmark_trajectory(2000, seed=0)
+    keypoints = HumanHand().keypoints(angles)
+    for tip in (8, 12, 16):
+        assert np.linalg.norm(keypoints[:, 4] - keypoints[:, tip], axis=1).min() < 0.01  # a real pinch
+    for pose in (OPEN, FIST, SPREAD):
+        assert np.abs(angles - pose).max(axis=1).min() < np.deg2rad(5.0)
+
+
+def test_atomic_write_keeps_the_old_file_on_failure(tmp_path: Path) -> None:
+    path = tmp_path / "out" / "file.txt"
+    write_text_atomic(path, "old")
+
+    def broken(file: io.BufferedWriter) -> None:
+        file.write(b"half")
+        raise RuntimeError("disk on fire")
+
+    with pytest.raises(RuntimeError):
+        write_atomic(path, broken)
+    assert path.read_text() == "old"
+    assert [p.name for p in path.parent.iterdir()] == ["file.txt"]
+
+
+def test_progress_prints_deciles_off_a_terminal() -> None:
+    stream = io.StringIO()
+    with Progress(50, "job", stream=stream) as bar:
+        for _ in range(50):
+            bar.update()
+    lines = stream.getvalue().splitlines()
+    assert len(lines) == 11 and lines[-1].startswith("job [") and "50/50" in lines[-1]
+    quiet = io.StringIO()
+    with Progress(50, "job", stream=quiet, enabled=False) as bar:
+        bar.update(50)
+    assert quiet.getvalue() == ""
