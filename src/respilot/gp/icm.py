@@ -18,6 +18,7 @@ Regularisation (documented behaviour for near-duplicate poses): the noise varian
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -47,6 +48,7 @@ class IcmParameters:
     lengthscales_rad: NDArray[np.float64]
     noise_std: float
     task_cholesky: NDArray[np.float64]
+    mean: NDArray[np.float64] | None = None
 
     @property
     def noise_variance(self) -> float:
@@ -57,22 +59,28 @@ class IcmParameters:
         return self.task_cholesky @ self.task_cholesky.T
 
     def to_vector(self) -> NDArray[np.float64]:
-        """Unconstrained vector: log lengthscales, log noise std, L's lower triangle with log diagonal."""
+        """Unconstrained vector: log lengthscales, log noise std, L's lower triangle with log diagonal,
+        then the constant mean if the model has one."""
         lower = self.task_cholesky.copy()
         diagonal = np.diag_indices_from(lower)
         lower[diagonal] = np.log(lower[diagonal])
         rows, cols = np.tril_indices_from(lower)
-        return np.concatenate([np.log(self.lengthscales_rad), [np.log(self.noise_std)], lower[rows, cols]])
+        mean: Any = [] if self.mean is None else self.mean
+        return np.concatenate([np.log(self.lengthscales_rad), [np.log(self.noise_std)], lower[rows, cols], mean])
 
     @classmethod
-    def from_vector(cls, vector: NDArray[np.float64], n_inputs: int, n_tasks: int) -> IcmParameters:
+    def from_vector(
+        cls, vector: NDArray[np.float64], n_inputs: int, n_tasks: int, *, constant_mean: bool = False
+    ) -> IcmParameters:
         vector = np.asarray(vector, dtype=np.float64)
         lower = np.zeros((n_tasks, n_tasks))
         rows, cols = np.tril_indices(n_tasks)
-        lower[rows, cols] = vector[n_inputs + 1 :]
+        end = n_inputs + 1 + rows.size
+        lower[rows, cols] = vector[n_inputs + 1 : end]
         diagonal = np.diag_indices(n_tasks)
         lower[diagonal] = np.exp(lower[diagonal])
-        return cls(np.exp(vector[:n_inputs]), float(np.exp(vector[n_inputs])), lower)
+        mean = vector[end : end + n_tasks].copy() if constant_mean else None
+        return cls(np.exp(vector[:n_inputs]), float(np.exp(vector[n_inputs])), lower, mean)
 
 
 def _check_data(inputs: object, targets: object) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -89,109 +97,141 @@ def _check_data(inputs: object, targets: object) -> tuple[NDArray[np.float64], N
     return x, y
 
 
+class MarginalLikelihood:
+    """log p(Y | theta) (eq. 4) and its gradient for one dataset, with the input differences cached."""
+
+    def __init__(self, inputs: NDArray[np.float64], targets: NDArray[np.float64], *, constant_mean: bool = False) -> None:
+        self.inputs = inputs
+        self.targets = targets
+        self.constant_mean = constant_mean
+        self._squared_differences = wrapped_difference(inputs, inputs) ** 2  # (n, n, d)
+        self._eye_n = np.eye(inputs.shape[0])
+        self._eye_t = np.eye(targets.shape[1])
+
+    def parameters(self, vector: NDArray[np.float64]) -> IcmParameters:
+        return IcmParameters.from_vector(vector, self.inputs.shape[1], self.targets.shape[1], constant_mean=self.constant_mean)
+
+    def __call__(self, vector: NDArray[np.float64]) -> tuple[float, NDArray[np.float64]]:
+        n, t = self.targets.shape
+        params = self.parameters(vector)
+        inverse_squared = 1.0 / params.lengthscales_rad**2
+        kernel = np.exp(-0.5 * (self._squared_differences @ inverse_squared))
+        factor = cho_factor(kernel + params.noise_variance * self._eye_n, lower=True)
+        targets = self.targets if params.mean is None else self.targets - params.mean
+        a_y = cho_solve(factor, targets)  # K_sigma^-1 Y
+        lower = params.task_cholesky
+        inv_lower = solve_triangular(lower, self._eye_t, lower=True)
+        b = inv_lower.T @ inv_lower  # K_t^-1
+        w = a_y @ b  # K_sigma^-1 Y K_t^-1
+        fit = float(np.sum(w * targets))
+        log_det_sigma = 2.0 * float(np.sum(np.log(np.diag(factor[0]))))
+        log_det_task = 2.0 * float(np.sum(np.log(np.diag(lower))))
+        value = -0.5 * fit - 0.5 * t * log_det_sigma - 0.5 * n * log_det_task - 0.5 * n * t * np.log(2 * np.pi)
+
+        inv_sigma = cho_solve(factor, self._eye_n)
+        g_sigma = 0.5 * (w @ a_y.T) - 0.5 * t * inv_sigma  # d value / d K_sigma
+        g_task = 0.5 * (b @ (targets.T @ a_y) @ b) - 0.5 * n * b  # d value / d K_t
+        grad_log_lengthscales = np.einsum("nm,nmd->d", g_sigma * kernel, self._squared_differences) * inverse_squared
+        grad_log_noise = np.trace(g_sigma) * 2.0 * params.noise_std**2
+        grad_lower = 2.0 * g_task @ lower
+        diagonal = np.diag_indices(t)
+        grad_lower[diagonal] *= lower[diagonal]
+        rows, cols = np.tril_indices(t)
+        parts = [grad_log_lengthscales, np.array([grad_log_noise]), grad_lower[rows, cols]]
+        if params.mean is not None:
+            parts.append(w.sum(axis=0))
+        return value, np.concatenate(parts)
+
+
 def log_marginal_likelihood(
-    vector: NDArray[np.float64], inputs: NDArray[np.float64], targets: NDArray[np.float64]
+    vector: NDArray[np.float64], inputs: NDArray[np.float64], targets: NDArray[np.float64], *, constant_mean: bool = False
 ) -> tuple[float, NDArray[np.float64]]:
     """Exact log marginal likelihood (eq. 4) and its gradient w.r.t. the unconstrained vector."""
-    n, d = inputs.shape
-    t = targets.shape[1]
-    params = IcmParameters.from_vector(vector, d, t)
-    differences = wrapped_difference(inputs, inputs)  # (n, n, d)
-    kernel = angle_kernel(inputs, inputs, params.lengthscales_rad)
-    k_sigma = kernel + params.noise_variance * np.eye(n)
-    factor = cho_factor(k_sigma, lower=True)
-    a_y = cho_solve(factor, targets)  # K_sigma^-1 Y
-    lower = params.task_cholesky
-    inv_lower = solve_triangular(lower, np.eye(t), lower=True)
-    b = inv_lower.T @ inv_lower  # K_t^-1
-    w = a_y @ b  # K_sigma^-1 Y K_t^-1
-    fit = float(np.sum(w * targets))
-    log_det_sigma = 2.0 * float(np.sum(np.log(np.diag(factor[0]))))
-    log_det_task = 2.0 * float(np.sum(np.log(np.diag(lower))))
-    value = -0.5 * fit - 0.5 * t * log_det_sigma - 0.5 * n * log_det_task - 0.5 * n * t * np.log(2 * np.pi)
-
-    inv_sigma = cho_solve(factor, np.eye(n))
-    g_sigma = 0.5 * (w @ a_y.T) - 0.5 * t * inv_sigma  # d value / d K_sigma
-    g_task = 0.5 * (b @ (targets.T @ a_y) @ b) - 0.5 * n * b  # d value / d K_t
-    grad_log_lengthscales = np.einsum("nm,nm,nmd->d", g_sigma, kernel, differences**2) / params.lengthscales_rad**2
-    grad_log_noise = np.trace(g_sigma) * 2.0 * params.noise_std**2
-    grad_lower = 2.0 * g_task @ lower
-    diagonal = np.diag_indices(t)
-    grad_lower[diagonal] *= lower[diagonal]
-    rows, cols = np.tril_indices(t)
-    gradient = np.concatenate([grad_log_lengthscales, [grad_log_noise], grad_lower[rows, cols]])
-    return value, gradient
+    return MarginalLikelihood(inputs, targets, constant_mean=constant_mean)(vector)
 
 
-def _initial_vector(inputs: NDArray[np.float64], targets: NDArray[np.float64]) -> NDArray[np.float64]:
+def _initial_vector(inputs: NDArray[np.float64], targets: NDArray[np.float64], constant_mean: bool) -> NDArray[np.float64]:
     """A data-scaled start: lengthscales from the input spread, K_t from the target covariance."""
     spread = np.std(inputs, axis=0)
     lengthscales = np.clip(np.where(spread > 1e-3, spread, 1.0), *LENGTHSCALE_BOUNDS_RAD)
-    covariance = np.cov(targets, rowvar=False, bias=True) if targets.shape[0] > 1 else np.eye(targets.shape[1])
-    covariance = np.atleast_2d(covariance) + 1e-4 * np.eye(targets.shape[1])
+    mean = targets.mean(axis=0) if constant_mean else None
+    centred = targets - (mean if mean is not None else 0.0)
+    covariance = centred.T @ centred / targets.shape[0] + 1e-4 * np.eye(targets.shape[1])
     noise = float(np.clip(0.1 * np.sqrt(np.mean(np.diag(covariance))), *NOISE_STD_BOUNDS))
-    return IcmParameters(lengthscales, noise, np.linalg.cholesky(covariance)).to_vector()
+    return IcmParameters(lengthscales, noise, np.linalg.cholesky(covariance), mean).to_vector()
 
 
-def _bounds(d: int, t: int) -> list[tuple[float | None, float | None]]:
+def _bounds(d: int, t: int, constant_mean: bool) -> list[tuple[float | None, float | None]]:
     log_l = (float(np.log(LENGTHSCALE_BOUNDS_RAD[0])), float(np.log(LENGTHSCALE_BOUNDS_RAD[1])))
     log_s = (float(np.log(NOISE_STD_BOUNDS[0])), float(np.log(NOISE_STD_BOUNDS[1])))
     rows, cols = np.tril_indices(t)
-    task = [(-12.0, 5.0) if r == c else (None, None) for r, c in zip(rows, cols, strict=True)]
-    return [log_l] * d + [log_s] + task
+    bounds: list[tuple[float | None, float | None]] = []
+    bounds += [log_l] * d + [log_s]
+    bounds += [(-12.0, 5.0) if r == c else (None, None) for r, c in zip(rows, cols, strict=True)]
+    return bounds + [(None, None)] * (t if constant_mean else 0)
 
 
-def fit_lbfgs(inputs: object, targets: object, *, restarts: int = 3, seed: int = 0) -> tuple[IcmParameters, float]:
+def fit_lbfgs(
+    inputs: object, targets: object, *, constant_mean: bool = False, restarts: int = 2, seed: int = 0
+) -> tuple[IcmParameters, float]:
     """Maximise the exact log marginal likelihood with L-BFGS-B (analytic gradient), from a data-scaled
     start and ``restarts`` seeded perturbations of it; returns the best parameters and their value."""
     x, y = _check_data(inputs, targets)
-    d, t = x.shape[1], y.shape[1]
-    bounds = _bounds(d, t)
-    start = _initial_vector(x, y)
+    problem = MarginalLikelihood(x, y, constant_mean=constant_mean)
+    bounds = _bounds(x.shape[1], y.shape[1], constant_mean)
+    low = np.array([-np.inf if b[0] is None else b[0] for b in bounds])
+    high = np.array([np.inf if b[1] is None else b[1] for b in bounds])
+    start = np.clip(_initial_vector(x, y, constant_mean), low, high)
     rng = np.random.default_rng(seed)
     best_value, best_vector = -np.inf, start
 
     def negative(vector: NDArray[np.float64]) -> tuple[float, NDArray[np.float64]]:
-        value, gradient = log_marginal_likelihood(vector, x, y)
+        value, gradient = problem(vector)
         return -value, -gradient
 
+    options = {"maxiter": 1500, "ftol": 1e-12, "gtol": 1e-6}
     for attempt in range(restarts + 1):
-        initial = start if attempt == 0 else start + rng.normal(scale=0.5, size=start.shape)
-        initial = np.clip(
-            initial,
-            [b[0] if b[0] is not None else -np.inf for b in bounds],
-            [b[1] if b[1] is not None else np.inf for b in bounds],
-        )
+        initial = start if attempt == 0 else np.clip(start + rng.normal(scale=0.5, size=start.shape), low, high)
         try:
-            result = minimize(negative, initial, jac=True, method="L-BFGS-B", bounds=bounds, options={"maxiter": 500})
+            result = minimize(negative, initial, jac=True, method="L-BFGS-B", bounds=bounds, options=options)
         except np.linalg.LinAlgError:
             continue
         if np.isfinite(result.fun) and -result.fun > best_value:
             best_value, best_vector = -float(result.fun), result.x
     if not np.isfinite(best_value):
         raise InvalidInputError("GP fit failed: the kernel matrix was never positive definite")
-    return IcmParameters.from_vector(best_vector, d, t), best_value
+    return problem.parameters(best_vector), best_value
 
 
 def fit_adam(
-    inputs: object, targets: object, *, learning_rate: float = 0.01, epochs: int = 3000, seed: int = 0
+    inputs: object,
+    targets: object,
+    *,
+    constant_mean: bool = False,
+    learning_rate: float = 0.01,
+    epochs: int = 3000,
+    seed: int = 0,
 ) -> tuple[IcmParameters, float]:
     """The paper's fitter (Algorithm 3): random initialisation, Adam on the exact marginal likelihood."""
     x, y = _check_data(inputs, targets)
+    problem = MarginalLikelihood(x, y, constant_mean=constant_mean)
     d, t = x.shape[1], y.shape[1]
     rng = np.random.default_rng(seed)
-    vector = np.concatenate([rng.uniform(-1.0, 1.0, d), [rng.uniform(-3.0, -1.0)], _random_lower(rng, t)])
+    parts: list[Any] = [rng.uniform(-1.0, 1.0, d), rng.uniform(-3.0, -1.0, 1), _random_lower(rng, t)]
+    if constant_mean:
+        parts.append(rng.normal(scale=0.1, size=t))
+    vector: NDArray[np.float64] = np.concatenate(parts)
     first, second = np.zeros_like(vector), np.zeros_like(vector)
     beta_1, beta_2, epsilon = 0.9, 0.999, 1e-8
     scale = 1.0 / (x.shape[0] * t)  # per-datum loss, as GPyTorch's ExactMarginalLogLikelihood
     for epoch in range(1, epochs + 1):
-        _, gradient = log_marginal_likelihood(vector, x, y)
+        _, gradient = problem(vector)
         step = -gradient * scale  # minimise the negative
         first = beta_1 * first + (1 - beta_1) * step
         second = beta_2 * second + (1 - beta_2) * step**2
         vector = vector - learning_rate * (first / (1 - beta_1**epoch)) / (np.sqrt(second / (1 - beta_2**epoch)) + epsilon)
-    value, _ = log_marginal_likelihood(vector, x, y)
-    return IcmParameters.from_vector(vector, d, t), float(value)
+    value, _ = problem(vector)
+    return problem.parameters(vector), float(value)
 
 
 def _random_lower(rng: np.random.Generator, t: int) -> NDArray[np.float64]:
@@ -208,22 +248,27 @@ class IcmGP:
         self.targets = y
         self.parameters = parameters
         k_sigma = angle_kernel(x, x, parameters.lengthscales_rad) + parameters.noise_variance * np.eye(x.shape[0])
-        self.alpha = cho_solve(cho_factor(k_sigma, lower=True), y)
+        self._mean = np.zeros(y.shape[1]) if parameters.mean is None else parameters.mean
+        self.alpha = cho_solve(cho_factor(k_sigma, lower=True), y - self._mean)
         self._inverse_lengthscales = 1.0 / parameters.lengthscales_rad
 
     @classmethod
-    def fit(cls, inputs: object, targets: object, *, method: str = "lbfgs", seed: int = 0) -> IcmGP:
-        """Fit the hyperparameters (``"lbfgs"``: fast default; ``"adam"``: the paper's) and cache the posterior."""
+    def fit(cls, inputs: object, targets: object, *, method: str = "lbfgs", constant_mean: bool = False, seed: int = 0) -> IcmGP:
+        """Fit the hyperparameters (``"lbfgs"``: fast default; ``"adam"``: the paper's) and cache the posterior.
+
+        ``constant_mean`` learns a constant mean vector (the direct GP baseline); Res-GP's mean is zero.
+        """
         if method == "lbfgs":
-            parameters, _ = fit_lbfgs(inputs, targets, seed=seed)
+            parameters, _ = fit_lbfgs(inputs, targets, constant_mean=constant_mean, seed=seed)
         elif method == "adam":
-            parameters, _ = fit_adam(inputs, targets, seed=seed)
+            parameters, _ = fit_adam(inputs, targets, constant_mean=constant_mean, seed=seed)
         else:
             raise InvalidInputError(f"GP fit method must be 'lbfgs' or 'adam', got {method!r}")
         return cls(inputs, targets, parameters)
 
     def log_marginal_likelihood(self) -> float:
-        value, _ = log_marginal_likelihood(self.parameters.to_vector(), self.inputs, self.targets)
+        constant_mean = self.parameters.mean is not None
+        value, _ = log_marginal_likelihood(self.parameters.to_vector(), self.inputs, self.targets, constant_mean=constant_mean)
         return value
 
     def predict_mean(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -231,8 +276,9 @@ class IcmGP:
         difference = x - self.inputs
         wrapped = np.arctan2(np.sin(difference), np.cos(difference)) * self._inverse_lengthscales
         row = np.exp(-0.5 * np.einsum("nd,nd->n", wrapped, wrapped))
-        return row @ self.alpha
+        return row @ self.alpha + self._mean
 
     def predict_mean_batch(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
         """(m, T) posterior means at (m, d) inputs."""
-        return angle_kernel(np.asarray(x, dtype=np.float64), self.inputs, self.parameters.lengthscales_rad) @ self.alpha
+        kernel = angle_kernel(np.asarray(x, dtype=np.float64), self.inputs, self.parameters.lengthscales_rad)
+        return kernel @ self.alpha + self._mean

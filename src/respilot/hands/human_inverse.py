@@ -1,0 +1,111 @@
+"""Inverse of the parametric human hand: 21 keypoints -> the 20 glove angles.
+
+Where it sits in the data path: an input source that sees only keypoints (a camera hand tracker, a
+keypoint data set, a recording without glove channels) yields :class:`~respilot.frames.HandFrame` values
+that carry no glove angles. Res-GP and GP read glove angles; this module computes them from the
+keypoints, so those methods also run on camera trackers and keypoint data sets. It is the geometric
+inverse of :meth:`respilot.hands.human.HumanHand.keypoints` and needs no hand size: only the directions
+of the bones are used, never their lengths.
+
+Method. The keypoints (any frame, metres, MediaPipe order) are first expressed in the canonical palm
+frame with :func:`~respilot.frames.canonicalize_keypoints` (a left hand is mirrored into a right one).
+Per digit the three segment directions of its chain are taken (fingers: MCP->PIP, PIP->DIP, DIP->TIP;
+thumb: CMC->MCP, MCP->IP, IP->TIP, first rotated into the thumb base frame ``B`` of the forward model,
+i.e. multiplied by ``B.T``). The forward model points the first segment along
+``d0 = Rx(-s) Ry(f) e_z = (sin f, sin s cos f, cos s cos f)``, so
+
+* flexion ``f = atan2(d0_x, |(d0_y, d0_z)|)`` (MCP flexion; thumb CMC flexion), in [-pi/2, pi/2];
+* spread ``s = atan2(d0_y, d0_z)`` (MCP spread; thumb CMC spread), in (-pi, pi];
+* the flexion axis after those two rotations is ``y' = Rx(-s) e_y = (0, cos s, -sin s)``, and each
+  following joint angle (PIP and DIP; thumb MCP and IP) is the signed angle from one segment to the next
+  about ``y'``, ``atan2((u x v) . y', u . v)``, after projecting both onto the plane normal to ``y'``
+  (real tracker data is not planar; the out-of-plane part is ignored).
+
+Gimbal lock. When the first segment is perpendicular to the spread plane (a finger's MCP flexion, or
+the thumb's CMC flexion, at +-90 deg) ``d0_y`` and ``d0_z`` vanish and the spread is undefined. The
+function does not detect this: it returns whatever ``atan2(d0_y, d0_z)`` gives for the two (near-)zero
+components (0 for exact zeros, otherwise an arbitrary angle that can be anywhere in (-pi, pi]), and the
+following joint angles are measured about the ``y'`` that this spread implies. Near the singularity the
+spread is ill-conditioned (its error grows like 1 / cos f). Because the flexion is returned in
+[-pi/2, pi/2], a segment flexed *past* 90 deg (e.g. tracker noise on a fist) comes back as the equivalent
+``(f' = pi - f, s' = s +- pi)`` with the following angles about ``y' -> -y'``, i.e. with their signs
+flipped; that is again simply what ``atan2`` gives. Within the human range the finger MCP flexion reaches
+90 deg, the thumb CMC flexion (-25..35 deg) stays far from it.
+
+Consecutive keypoints of a chain that coincide (a zero-length segment) have no direction and are
+rejected, as are wrong shapes, non-finite values and a degenerate palm.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from respilot.errors import InvalidInputError
+from respilot.frames import KEYPOINT_NAMES, N_KEYPOINTS, canonicalize_keypoints
+from respilot.glove import DIGIT_SLICES, DIGITS, N_GLOVE_ANGLES
+from respilot.hands.human import _thumb_base_rotation
+
+# A segment shorter than this has no usable direction [m].
+_MIN_SEGMENT_M = 1e-9
+
+
+def glove_angles_from_keypoints(keypoints_m: object, *, side: str = "right") -> NDArray[np.float64]:
+    """Glove angles from 21 hand keypoints, geometrically (the inverse of ``HumanHand.keypoints``).
+
+    Args:
+        keypoints_m: (21, 3) or (N, 21, 3) keypoints [m], MediaPipe order, in any frame (they are
+            canonicalised here). Any hand size; bone lengths do not matter.
+        side: ``"right"`` or ``"left"`` (a left hand is mirrored into a right one, so both give the
+            same angles for the same pose).
+
+    Returns:
+        (20,) or (N, 20) angles [rad] in :data:`respilot.glove.GLOVE_CHANNELS` order. Not range-checked:
+        noisy keypoints can give angles somewhat outside the human range. See the module docstring for
+        what the spread is at +-90 deg flexion (gimbal lock).
+
+    Raises:
+        InvalidInputError: wrong shape, a non-finite keypoint, a bad ``side``, a degenerate palm
+            (wrist on the middle MCP, or the knuckle line along the wrist -> middle MCP line) or two
+            coinciding consecutive keypoints of a digit chain.
+    """
+    points = np.asarray(keypoints_m, dtype=np.float64)
+    if points.ndim not in (2, 3) or points.shape[-2:] != (N_KEYPOINTS, 3):
+        raise InvalidInputError(f"keypoints must have shape ({N_KEYPOINTS}, 3) or (N, {N_KEYPOINTS}, 3), got {points.shape}")
+    canonical = canonicalize_keypoints(points, side=side).reshape(-1, N_KEYPOINTS, 3)
+    out = np.empty((canonical.shape[0], N_GLOVE_ANGLES))
+    thumb_base = _thumb_base_rotation()
+    for i, digit in enumerate(DIGITS):
+        first = 1 + 4 * i
+        segments = np.diff(canonical[:, first : first + 4], axis=1)  # (N, 3 segments, 3)
+        _check_segments(segments, first)
+        if i == 0:
+            segments = segments @ thumb_base  # row vectors: (B.T d).T = d.T B
+        out[:, DIGIT_SLICES[digit]] = _chain_angles(segments)
+    return out.reshape(*points.shape[:-2], N_GLOVE_ANGLES)
+
+
+def _check_segments(segments: NDArray[np.float64], first: int) -> None:
+    short = np.linalg.norm(segments, axis=-1) < _MIN_SEGMENT_M
+    if short.any():
+        frame, k = np.argwhere(short)[0]
+        where = "" if segments.shape[0] == 1 else f" in frame {frame}"
+        raise InvalidInputError(
+            f"keypoints {KEYPOINT_NAMES[first + k]} and {KEYPOINT_NAMES[first + k + 1]} coincide{where}: "
+            "the bone between them has no direction"
+        )
+
+
+def _chain_angles(segments: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(N, 3, 3) segment directions in the digit's base frame -> (N, 4) spread, flex, flex, flex."""
+    d0 = segments[:, 0]
+    flex = np.arctan2(d0[:, 0], np.hypot(d0[:, 1], d0[:, 2]))
+    spread = np.arctan2(d0[:, 1], d0[:, 2])
+    axis = np.stack([np.zeros_like(spread), np.cos(spread), -np.sin(spread)], axis=-1)  # Rx(-s) e_y
+    # Project every segment onto the plane normal to the flexion axis (real data is not planar).
+    planar = segments - np.einsum("nkc,nc->nk", segments, axis)[..., None] * axis[:, None, :]
+    u, v = planar[:, :-1], planar[:, 1:]
+    sine = np.einsum("nkc,nc->nk", np.cross(u, v), axis)
+    cosine = np.einsum("nkc,nkc->nk", u, v)
+    joints = np.arctan2(sine, cosine)
+    return np.column_stack([spread, flex, joints])
