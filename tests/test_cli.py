@@ -78,8 +78,8 @@ def test_bad_inputs_give_one_clear_line(tmp_path: Path, human: HumanHand, capsys
         assert err.startswith("respilot retarget: error:")
         assert __import__("re").search(message, err), (name, err)
         assert not out.exists()
-    assert main(["retarget", str(tmp_path / "nan.npz"), "--out", str(out), "--method", "resgp"]) == 2
-    assert "unknown retargeting method 'resgp'" in capsys.readouterr().err
+    assert main(["retarget", str(tmp_path / "nan.npz"), "--out", str(out), "--method", "nonsense"]) == 2
+    assert "unknown retargeting method 'nonsense'" in capsys.readouterr().err
 
 
 def test_bad_frames_can_be_held(tmp_path: Path) -> None:

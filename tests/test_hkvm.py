@@ -191,8 +191,8 @@ def test_presets(tmp_path: Path) -> None:
 
 def test_registry(allegro: RobotHand) -> None:
     assert isinstance(build_retargeter("hkvm", allegro), HKVMRetargeter)
-    with pytest.raises(UnknownNameError, match="unknown retargeting method 'resgp'; known: hkvm"):
-        build_retargeter("resgp", allegro)
+    with pytest.raises(UnknownNameError, match="unknown retargeting method 'nonsense'; known: hkvm, gp, resgp"):
+        build_retargeter("nonsense", allegro)
 
 
 def test_unknown_vector_keypoints_are_named(allegro: RobotHand) -> None:

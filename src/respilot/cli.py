@@ -2,6 +2,8 @@
 
     respilot bench [--json PATH] [--frames N] [--seed S] [--only NAME ...]
     respilot retarget IN.npz --out OUT.npz [--method hkvm] [--hand NAME | --urdf PATH --hand-yaml PATH]
+    respilot calibrate (--synthetic | --recording REC.npz) --out CALIBRATION.json
+    respilot calibration-sheet --out docs/calibration_poses.png
     respilot hands
 
 Errors from bad input are printed as one line naming what was wrong, with exit status 2.
@@ -18,6 +20,7 @@ import numpy as np
 
 from respilot import __version__
 from respilot.errors import InvalidInputError, RespilotError
+from respilot.hands.human import HumanHand
 from respilot.progress import Progress
 
 PROGRESS_MIN_FRAMES = 200
@@ -58,7 +61,11 @@ def _cmd_retarget(args: argparse.Namespace) -> int:
 
     recording = load_recording(args.input)
     hand = _load_hand(args)
-    retargeter = build_retargeter(args.method, hand, preset=args.preset)
+    retargeter = build_retargeter(args.method, hand, preset=args.preset, calibration=args.calibration)
+    human = getattr(getattr(retargeter, "hkvm", retargeter), "human_hand", None)
+    recording = recording.completed(
+        human if human is not None else HumanHand(), side=args.side, derive_angles=retargeter.needs_glove_angles
+    )
     n = len(recording)
     q = np.empty((n, hand.n_joints))
     cost = np.empty(n)
@@ -100,6 +107,80 @@ def _cmd_retarget(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_calibrate(args: argparse.Namespace) -> int:
+    from respilot.calibration.file import save_calibration
+    from respilot.calibration.fit import calibrate
+    from respilot.calibration.operator import SyntheticOperator
+    from respilot.calibration.poses import load_pose_library
+    from respilot.calibration.recording import make_samples
+
+    hand = _load_hand(args)
+    library = load_pose_library(args.library, hand=hand)
+    say = (lambda text: None) if args.quiet else (lambda text: print(text, file=sys.stderr, flush=True))
+    if args.synthetic:
+        operator = SyntheticOperator(
+            name=args.operator_name or f"synthetic-{args.operator_seed}",
+            hand_length_m=args.hand_length,
+            hand_breadth_m=args.hand_breadth,
+            seed=args.operator_seed,
+            matching_error_deg=args.matching_error_deg,
+        )
+        say(f"synthetic operator {operator.name}: hand {operator.hand_length_m:.3f} x {operator.hand_breadth_m:.3f} m")
+        for i, pose in enumerate(library.poses, start=1):
+            say(f"  pose {i:2d}/{len(library)} {pose.id:<18} active: {', '.join(pose.active_fingers)}")
+        samples = operator.calibrate(library)
+        who = {
+            "name": operator.name,
+            "synthetic": True,
+            "seed": operator.seed,
+            "hand_length_m": operator.hand_length_m,
+            "hand_breadth_m": operator.hand_breadth_m,
+            "matching_error_deg": operator.matching_error_deg,
+        }
+    else:
+        samples = _recorded_samples(args.recording, library, make_samples)
+        who = {"name": args.operator_name or Path(args.recording).stem, "synthetic": False, "recording": str(args.recording)}
+        say(f"recorded calibration {args.recording}: {len(samples)} poses")
+    say(f"fitting one GP per finger ({args.fitter}) ...")
+    calibration = calibrate(
+        samples, hand, library, operator=who, fitter=args.fitter, seed=args.seed, progress=lambda t: say("  " + t)
+    )
+    save_calibration(calibration, args.out)
+    seconds = sum(m.fit_seconds for m in calibration.residual.values())
+    lml = ", ".join(f"{f} {m.log_marginal_likelihood:.1f}" for f, m in calibration.residual.items())
+    print(f"calibrated {who['name']} on {len(samples)} poses; Res-GP fit {seconds:.2f} s; log marginal likelihood {lml}")
+    print(f"wrote {args.out}")
+    return 0
+
+
+def _recorded_samples(path: Path, library, make_samples):  # type: ignore[no-untyped-def]
+    """Samples from a recorded calibration: pose_ids (P,), glove_angles (P, 20) [rad], optional keypoints (P, 21, 3)."""
+    from respilot.frames import canonicalize_keypoints
+
+    try:
+        archive = np.load(path, allow_pickle=False)
+    except (OSError, ValueError) as error:
+        raise InvalidInputError(f"calibration recording {path} cannot be read: {error}") from None
+    with archive:
+        missing = [key for key in ("pose_ids", "glove_angles") if key not in archive.files]
+        if missing:
+            raise InvalidInputError(f"calibration recording {path} lacks {missing} (it has {archive.files})")
+        pose_ids = [str(p) for p in archive["pose_ids"]]
+        angles = np.asarray(archive["glove_angles"], dtype=np.float64)
+        keypoints = canonicalize_keypoints(archive["keypoints"]) if "keypoints" in archive.files else None
+    return make_samples(library, pose_ids, angles, keypoints)
+
+
+def _cmd_sheet(args: argparse.Namespace) -> int:
+    from respilot.calibration.poses import load_pose_library
+    from respilot.calibration.sheet import render_contact_sheet
+
+    hand = _load_hand(args)
+    path = render_contact_sheet(args.out, library=load_pose_library(args.library, hand=hand), hand=hand)
+    print(f"wrote {path}")
+    return 0
+
+
 def _cmd_hands(args: argparse.Namespace) -> int:
     from respilot.hands.robot import RobotHand, builtin_hands
 
@@ -135,6 +216,7 @@ def build_parser() -> argparse.ArgumentParser:
     retarget.add_argument("--out", type=Path, required=True, help="output .npz (q, joint_names, status, cost, time_ms, t)")
     retarget.add_argument("--method", default="hkvm", help="retargeting method (default: hkvm)")
     retarget.add_argument("--preset", type=Path, help="preset YAML overriding the method's shipped preset")
+    retarget.add_argument("--calibration", type=Path, help="operator calibration file (for --method resgp / gp)")
     retarget.add_argument("--side", choices=("right", "left"), default="right", help="which hand the keypoints show")
     retarget.add_argument(
         "--on-bad-frame",
@@ -145,6 +227,33 @@ def build_parser() -> argparse.ArgumentParser:
     retarget.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_hand_options(retarget)
     retarget.set_defaults(run=_cmd_retarget)
+
+    calibrate = commands.add_parser("calibrate", help="calibrate an operator on the 24 poses and fit Res-GP")
+    source = calibrate.add_mutually_exclusive_group(required=True)
+    source.add_argument("--synthetic", action="store_true", help="a synthetic operator matches the poses")
+    source.add_argument(
+        "--recording", type=Path, help="recorded calibration .npz: pose_ids, glove_angles [rad], optional keypoints"
+    )
+    calibrate.add_argument("--out", type=Path, required=True, help="calibration file to write (JSON)")
+    calibrate.add_argument("--library", default="allegro_right_v1", help="calibration pose library (default: allegro_right_v1)")
+    calibrate.add_argument(
+        "--fitter", choices=("lbfgs", "adam"), default="lbfgs", help="GP fitter: lbfgs (fast) or adam (the paper's)"
+    )
+    calibrate.add_argument("--seed", type=int, default=0, help="fitter seed (restarts / Adam initialisation)")
+    calibrate.add_argument("--operator-name", help="name stored in the calibration file")
+    calibrate.add_argument("--operator-seed", type=int, default=0, help="synthetic operator: personal range and errors")
+    calibrate.add_argument("--hand-length", type=float, default=0.19, help="synthetic operator: hand length [m]")
+    calibrate.add_argument("--hand-breadth", type=float, default=0.085, help="synthetic operator: hand breadth [m]")
+    calibrate.add_argument("--matching-error-deg", type=float, default=3.0, help="synthetic operator: per-pose error [deg]")
+    calibrate.add_argument("--quiet", action="store_true", help="no progress output")
+    add_hand_options(calibrate)
+    calibrate.set_defaults(run=_cmd_calibrate)
+
+    sheet = commands.add_parser("calibration-sheet", help="render the calibration poses (robot beside human) as a PNG")
+    sheet.add_argument("--out", type=Path, default=Path("docs/calibration_poses.png"), help="PNG to write")
+    sheet.add_argument("--library", default="allegro_right_v1", help="calibration pose library")
+    add_hand_options(sheet)
+    sheet.set_defaults(run=_cmd_sheet)
 
     hands = commands.add_parser("hands", help="list the built-in robot hands")
     hands.set_defaults(run=_cmd_hands)

@@ -49,3 +49,7 @@ class ConfigError(RespilotError, ValueError):
 
 class MissingInputError(InvalidInputError):
     """A retargeter needs a part of the HandFrame (angles or keypoints) that the frame does not carry."""
+
+
+class CalibrationError(RespilotError, ValueError):
+    """A calibration file or recording that cannot be used: another robot, a newer schema, corrupt data."""

@@ -16,7 +16,7 @@ import platform
 import sys
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from importlib import metadata
 from pathlib import Path
 from typing import Any
@@ -41,6 +41,7 @@ class BenchContext:
     frames: tuple[HandFrame, ...]
     seed: int
     reference_tolerance: float = 1e-12
+    cache: dict[str, Any] = field(default_factory=dict)
 
 
 def latency_stats(times_ms: NDArray[np.float64] | list[float]) -> dict[str, float | int]:
@@ -116,9 +117,99 @@ def bench_hkvm_slsqp(context: BenchContext) -> dict[str, Any]:
     return _bench_hkvm_solver(context, "slsqp")
 
 
+def _operator_calibration(context: BenchContext) -> Any:
+    """The default synthetic operator's calibration (made once per run, shared by the GP benchmarks)."""
+    if context.cache.get("calibration") is None:
+        from respilot.calibration.fit import calibrate
+        from respilot.calibration.operator import SyntheticOperator
+        from respilot.calibration.poses import load_pose_library
+
+        library = load_pose_library(hand=context.hand)
+        operator = SyntheticOperator()
+        samples = operator.calibrate(library)
+        context.cache["library"] = library
+        context.cache["samples"] = samples
+        context.cache["calibration"] = calibrate(
+            samples, context.hand, library, operator={"name": operator.name}, direct_gp=False
+        )
+    return context.cache["calibration"]
+
+
+def bench_gp_inference_4f(context: BenchContext) -> dict[str, Any]:
+    """Posterior means of the four finger GPs (one fused evaluation) per frame."""
+    from respilot.retarget.finger_gps import FingerGPSet
+
+    gps = FingerGPSet(context.hand, _operator_calibration(context).residual)
+    angles = [frame.glove_angles_rad for frame in context.frames if frame.glove_angles_rad is not None]
+    for a in angles[:100]:
+        gps.predict(a)
+    times_ms = np.empty(len(angles))
+    clock = time.perf_counter
+    for i, a in enumerate(angles):
+        begin = clock()
+        gps.predict(a)
+        times_ms[i] = (clock() - begin) * 1e3
+    return {**latency_stats(times_ms), "fingers": len(gps.fingers)}
+
+
+def bench_resgp(context: BenchContext) -> dict[str, Any]:
+    """Res-GP per frame: HKVM (default solver, warm start) plus the four residual GPs."""
+    from respilot.retarget.residual import ResGPRetargeter
+
+    calibration = _operator_calibration(context)
+    retargeter = ResGPRetargeter(context.hand, calibration)
+    for frame in context.frames[:100]:
+        retargeter.retarget(frame)
+    retargeter.reset()
+    times_ms = np.empty(len(context.frames))
+    clock = time.perf_counter
+    for i, frame in enumerate(context.frames):
+        begin = clock()
+        retargeter.retarget(frame)
+        times_ms[i] = (clock() - begin) * 1e3
+    # Each calibration pose, retargeted from a cold start, against its label on its active fingers.
+    errors = []
+    for sample in context.cache["samples"]:
+        retargeter.reset()
+        q = retargeter.retarget(sample.frame()).q
+        errors += [
+            float(np.abs(q[context.hand.fingers[f]] - sample.robot_q_rad[context.hand.fingers[f]]).max())
+            for f in sample.active_fingers
+        ]
+    return {
+        **latency_stats(times_ms),
+        "calibration_pose_error_max_rad": max(errors),
+        "calibration_pose_error_median_rad": float(np.median(errors)),
+    }
+
+
+def bench_gp_fit_operator(context: BenchContext) -> dict[str, Any]:
+    """Fitting the four residual GPs of one operator: the fast fitter against the paper's (Adam, 3000 epochs)."""
+    from respilot.calibration.fit import fit_finger
+
+    calibration = _operator_calibration(context)
+    fast, paper = {}, {}
+    for finger, model in calibration.residual.items():
+        fast[finger] = fit_finger(finger, model.inputs_rad, model.targets, fitter="lbfgs", constant_mean=False, seed=0)
+        paper[finger] = fit_finger(finger, model.inputs_rad, model.targets, fitter="adam", constant_mean=False, seed=0)
+    seconds = sum(m.fit_seconds for m in fast.values())
+    return {
+        **latency_stats([1e3 * m.fit_seconds for m in fast.values()]),
+        "seconds": seconds,
+        "log_marginal_likelihood": {f: m.log_marginal_likelihood for f, m in fast.items()},
+        "paper_fitter_seconds": sum(m.fit_seconds for m in paper.values()),
+        "paper_fitter_log_marginal_likelihood": {f: m.log_marginal_likelihood for f, m in paper.items()},
+        "lml_margin_over_paper_min": min(fast[f].log_marginal_likelihood - paper[f].log_marginal_likelihood for f in fast),
+        "poses_per_finger": {f: int(m.inputs_rad.shape[0]) for f, m in fast.items()},
+    }
+
+
 BENCHMARKS: dict[str, Callable[[BenchContext], dict[str, Any]]] = {
     "hkvm": bench_hkvm,
     "hkvm_slsqp": bench_hkvm_slsqp,
+    "gp_inference_4f": bench_gp_inference_4f,
+    "resgp": bench_resgp,
+    "gp_fit_operator": bench_gp_fit_operator,
 }
 """Benchmark name -> function. Names are the keys of the JSON ``results``."""
 
@@ -190,22 +281,30 @@ def run_benchmarks(
 
 def format_report(report: dict[str, Any]) -> str:
     """A plain-text table of a report."""
-    lines = [
+    lines: list[str] = [
         f"machine: {report['machine']['cpu']} ({report['machine']['cores_available']} cores), "
         f"python {report['machine']['python']}, pin {report['machine']['pin']}, nlopt {report['machine']['nlopt']}",
         f"trajectory: {report['trajectory']['n_frames']} frames, seed {report['trajectory']['seed']}",
-        f"{'name':<16}{'median ms':>11}{'p99 ms':>10}{'max ms':>10}{'n':>7}  extra",
+        f"{'name':<18}{'median ms':>11}{'p99 ms':>10}{'max ms':>10}{'n':>7}  extra",
     ]
     for name, result in report["results"].items():
         extra = ", ".join(
-            f"{key}={value:.3g}" if isinstance(value, float) else f"{key}={value}"
+            f"{key}={_short(value)}"
             for key, value in result.items()
             if key not in {"median_ms", "p99_ms", "max_ms", "mean_ms", "n", "reference"}
         )
         lines.append(
-            f"{name:<16}{result['median_ms']:>11.4f}{result['p99_ms']:>10.4f}{result['max_ms']:>10.4f}{result['n']:>7}  {extra}"
+            f"{name:<18}{result['median_ms']:>11.4f}{result['p99_ms']:>10.4f}{result['max_ms']:>10.4f}{result['n']:>7}  {extra}"
         )
     return "\n".join(lines)
+
+
+def _short(value: Any) -> str:
+    if isinstance(value, float):
+        return f"{value:.3g}"
+    if isinstance(value, dict):
+        return "{" + ", ".join(f"{k}: {_short(v)}" for k, v in value.items()) + "}"
+    return str(value)
 
 
 def write_report(report: dict[str, Any], path: str | Path) -> None:

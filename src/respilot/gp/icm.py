@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.linalg import cho_factor, cho_solve, solve_triangular
+from scipy.linalg import cho_factor, cho_solve
 from scipy.optimize import minimize
 
 from respilot.errors import InvalidInputError
@@ -31,8 +31,14 @@ from respilot.gp.kernel import angle_kernel, wrapped_difference
 NOISE_VARIANCE_FLOOR = 1e-6
 """Smallest noise variance sigma^2 (in squared residual units) the GP uses."""
 MIN_POINTS = 3
-LENGTHSCALE_BOUNDS_RAD = (0.02, 20.0)
-NOISE_STD_BOUNDS = (1e-4, 1.0)
+LENGTHSCALE_BOUNDS_RAD = (0.2, 20.0)
+"""Allowed lengthscales [rad]. The lower bound (about 11 deg) is about how repeatably a person places a
+finger joint and how accurately a glove reads it: a shorter lengthscale would fit the operator's
+matching noise between poses rather than the pose-to-pose structure, and make the map jumpy."""
+NOISE_STD_BOUNDS = (1e-4, 0.05)
+"""Allowed noise standard deviation sigma (residual V-row units). The labels are exact robot
+configurations, so the GP must (nearly) interpolate them: 0.05 keeps the noise at most 1/400 of the
+kernel's unit variance, i.e. a calibration pose retargets to its label within a few hundredths of a radian."""
 
 
 @dataclass(frozen=True)
@@ -105,6 +111,10 @@ class MarginalLikelihood:
         self.targets = targets
         self.constant_mean = constant_mean
         self._squared_differences = wrapped_difference(inputs, inputs) ** 2  # (n, n, d)
+        self._flat_squared_differences = self._squared_differences.reshape(-1, inputs.shape[1])
+        self._diagonal_t = np.diag_indices(targets.shape[1])
+        self._tril_t = np.tril_indices(targets.shape[1])
+        self._tril_end = inputs.shape[1] + 1 + self._tril_t[0].size
         self._eye_n = np.eye(inputs.shape[0])
         self._eye_t = np.eye(targets.shape[1])
 
@@ -113,32 +123,36 @@ class MarginalLikelihood:
 
     def __call__(self, vector: NDArray[np.float64]) -> tuple[float, NDArray[np.float64]]:
         n, t = self.targets.shape
-        params = self.parameters(vector)
-        inverse_squared = 1.0 / params.lengthscales_rad**2
+        d = self.inputs.shape[1]
+        # Unpack theta without building an IcmParameters (this runs thousands of times per fit).
+        lengthscales = np.exp(vector[:d])
+        noise_std = float(np.exp(vector[d]))
+        lower = np.zeros((t, t))
+        lower[self._tril_t] = vector[d + 1 : self._tril_end]
+        lower[self._diagonal_t] = np.exp(lower[self._diagonal_t])
+        inverse_squared = 1.0 / lengthscales**2
         kernel = np.exp(-0.5 * (self._squared_differences @ inverse_squared))
-        factor = cho_factor(kernel + params.noise_variance * self._eye_n, lower=True)
-        targets = self.targets if params.mean is None else self.targets - params.mean
-        a_y = cho_solve(factor, targets)  # K_sigma^-1 Y
-        lower = params.task_cholesky
-        inv_lower = solve_triangular(lower, self._eye_t, lower=True)
+        k_sigma = kernel + (noise_std**2 + NOISE_VARIANCE_FLOOR) * self._eye_n
+        cholesky = np.linalg.cholesky(k_sigma)  # raises LinAlgError when not positive definite
+        inv_sigma = np.linalg.inv(k_sigma)
+        targets = self.targets - vector[self._tril_end :] if self.constant_mean else self.targets
+        a_y = inv_sigma @ targets  # K_sigma^-1 Y
+        inv_lower = np.linalg.inv(lower)
         b = inv_lower.T @ inv_lower  # K_t^-1
         w = a_y @ b  # K_sigma^-1 Y K_t^-1
         fit = float(np.sum(w * targets))
-        log_det_sigma = 2.0 * float(np.sum(np.log(np.diag(factor[0]))))
-        log_det_task = 2.0 * float(np.sum(np.log(np.diag(lower))))
+        log_det_sigma = 2.0 * float(np.sum(np.log(np.diagonal(cholesky))))
+        log_det_task = 2.0 * float(np.sum(np.log(np.diagonal(lower))))
         value = -0.5 * fit - 0.5 * t * log_det_sigma - 0.5 * n * log_det_task - 0.5 * n * t * np.log(2 * np.pi)
 
-        inv_sigma = cho_solve(factor, self._eye_n)
         g_sigma = 0.5 * (w @ a_y.T) - 0.5 * t * inv_sigma  # d value / d K_sigma
         g_task = 0.5 * (b @ (targets.T @ a_y) @ b) - 0.5 * n * b  # d value / d K_t
-        grad_log_lengthscales = np.einsum("nm,nmd->d", g_sigma * kernel, self._squared_differences) * inverse_squared
-        grad_log_noise = np.trace(g_sigma) * 2.0 * params.noise_std**2
+        grad_log_lengthscales = ((g_sigma * kernel).reshape(-1) @ self._flat_squared_differences) * inverse_squared
+        grad_log_noise = np.trace(g_sigma) * 2.0 * noise_std**2
         grad_lower = 2.0 * g_task @ lower
-        diagonal = np.diag_indices(t)
-        grad_lower[diagonal] *= lower[diagonal]
-        rows, cols = np.tril_indices(t)
-        parts = [grad_log_lengthscales, np.array([grad_log_noise]), grad_lower[rows, cols]]
-        if params.mean is not None:
+        grad_lower[self._diagonal_t] *= lower[self._diagonal_t]
+        parts = [grad_log_lengthscales, np.array([grad_log_noise]), grad_lower[self._tril_t]]
+        if self.constant_mean:
             parts.append(w.sum(axis=0))
         return value, np.concatenate(parts)
 
@@ -212,7 +226,8 @@ def fit_adam(
     epochs: int = 3000,
     seed: int = 0,
 ) -> tuple[IcmParameters, float]:
-    """The paper's fitter (Algorithm 3): random initialisation, Adam on the exact marginal likelihood."""
+    """The paper's fitter (Algorithm 3): random initialisation, Adam (lr 0.01, 3000 epochs) on the exact
+    marginal likelihood, projected onto the same parameter bounds as :func:`fit_lbfgs`."""
     x, y = _check_data(inputs, targets)
     problem = MarginalLikelihood(x, y, constant_mean=constant_mean)
     d, t = x.shape[1], y.shape[1]
@@ -220,7 +235,10 @@ def fit_adam(
     parts: list[Any] = [rng.uniform(-1.0, 1.0, d), rng.uniform(-3.0, -1.0, 1), _random_lower(rng, t)]
     if constant_mean:
         parts.append(rng.normal(scale=0.1, size=t))
-    vector: NDArray[np.float64] = np.concatenate(parts)
+    bounds = _bounds(d, t, constant_mean)
+    low = np.array([-np.inf if b[0] is None else b[0] for b in bounds])
+    high = np.array([np.inf if b[1] is None else b[1] for b in bounds])
+    vector: NDArray[np.float64] = np.clip(np.concatenate(parts), low, high)
     first, second = np.zeros_like(vector), np.zeros_like(vector)
     beta_1, beta_2, epsilon = 0.9, 0.999, 1e-8
     scale = 1.0 / (x.shape[0] * t)  # per-datum loss, as GPyTorch's ExactMarginalLogLikelihood
@@ -230,6 +248,7 @@ def fit_adam(
         first = beta_1 * first + (1 - beta_1) * step
         second = beta_2 * second + (1 - beta_2) * step**2
         vector = vector - learning_rate * (first / (1 - beta_1**epoch)) / (np.sqrt(second / (1 - beta_2**epoch)) + epsilon)
+        np.clip(vector, low, high, out=vector)  # the same constrained model as fit_lbfgs
     value, _ = problem(vector)
     return problem.parameters(vector), float(value)
 

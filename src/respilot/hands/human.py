@@ -11,8 +11,9 @@ CMC (lateral offset given per digit) to its MCP with the longitudinal and latera
 hypotenuse is the tabulated metacarpal length. At all-zero angles the fingers are straight and point
 along +z; spread turns a finger about the palm normal (positive toward the thumb), MCP, PIP and DIP flex
 about the finger's lateral axis (positive toward +x, the palm). The thumb chain starts at its CMC,
-0.1 HB palmar of the palm plane, pointing distally, radially and slightly palmar; CMC spread turns it
-away from the palm plane (abduction), CMC flexion moves it across the palm, MCP and IP curl it.
+0.1 HB palmar of the palm plane, pointing distally, radially and slightly palmar; CMC spread swings it
+radially, away from the index and mostly in the palm plane (toward +y, a little proximal and palmar),
+CMC flexion swings it palmar and across the palm (toward +x and -y), MCP and IP curl it.
 """
 
 from __future__ import annotations

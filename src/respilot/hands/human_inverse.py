@@ -14,23 +14,21 @@ thumb: CMC->MCP, MCP->IP, IP->TIP, first rotated into the thumb base frame ``B``
 i.e. multiplied by ``B.T``). The forward model points the first segment along
 ``d0 = Rx(-s) Ry(f) e_z = (sin f, sin s cos f, cos s cos f)``, so
 
-* flexion ``f = atan2(d0_x, |(d0_y, d0_z)|)`` (MCP flexion; thumb CMC flexion), in [-pi/2, pi/2];
-* spread ``s = atan2(d0_y, d0_z)`` (MCP spread; thumb CMC spread), in (-pi, pi];
-* the flexion axis after those two rotations is ``y' = Rx(-s) e_y = (0, cos s, -sin s)``, and each
+* the flexion axis after those two rotations is ``y' = Rx(-s) e_y = (0, cos s, -sin s)`` (estimated as
+  below), the spread ``s = atan2(-y'_z, y'_y)`` (MCP spread; thumb CMC spread), the first flexion the
+  signed angle of d0 from ``Rx(-s) e_z`` about ``y'`` (MCP flexion; thumb CMC flexion), and each
   following joint angle (PIP and DIP; thumb MCP and IP) is the signed angle from one segment to the next
   about ``y'``, ``atan2((u x v) . y', u . v)``, after projecting both onto the plane normal to ``y'``
   (real tracker data is not planar; the out-of-plane part is ignored).
 
-Gimbal lock. When the first segment is perpendicular to the spread plane (a finger's MCP flexion, or
-the thumb's CMC flexion, at +-90 deg) ``d0_y`` and ``d0_z`` vanish and the spread is undefined. The
-function does not detect this: it returns whatever ``atan2(d0_y, d0_z)`` gives for the two (near-)zero
-components (0 for exact zeros, otherwise an arbitrary angle that can be anywhere in (-pi, pi]), and the
-following joint angles are measured about the ``y'`` that this spread implies. Near the singularity the
-spread is ill-conditioned (its error grows like 1 / cos f). Because the flexion is returned in
-[-pi/2, pi/2], a segment flexed *past* 90 deg (e.g. tracker noise on a fist) comes back as the equivalent
-``(f' = pi - f, s' = s +- pi)`` with the following angles about ``y' -> -y'``, i.e. with their signs
-flipped; that is again simply what ``atan2`` gives. Within the human range the finger MCP flexion reaches
-90 deg, the thumb CMC flexion (-25..35 deg) stays far from it.
+Gimbal lock. The forward model's first rotation pair Rx(-s) Ry(f) loses the spread when the first
+segment is perpendicular to the spread plane (a finger's MCP flexion at 90 deg, as in a fist or a table
+top). The flexion axis y' is therefore estimated from the first segment *and* from the bend-plane
+normals of the curled digit (``_chain_angles``), each weighted by how well it determines y'; the flexion
+is then measured about y' and may pass 90 deg. A curled finger keeps its spread under tracker noise
+(2 mm noise on a fist: no spread error above 1 rad in 500 trials). What stays undefined is the spread
+of a finger that is both straight and flexed 90 deg at the MCP (a table top): the spread then moves no
+keypoint, and whatever the noise suggests is returned.
 
 Consecutive keypoints of a chain that coincide (a zero-length segment) have no direction and are
 rejected, as are wrong shapes, non-finite values and a degenerate palm.
@@ -97,13 +95,33 @@ def _check_segments(segments: NDArray[np.float64], first: int) -> None:
 
 
 def _chain_angles(segments: NDArray[np.float64]) -> NDArray[np.float64]:
-    """(N, 3, 3) segment directions in the digit's base frame -> (N, 4) spread, flex, flex, flex."""
-    d0 = segments[:, 0]
-    flex = np.arctan2(d0[:, 0], np.hypot(d0[:, 1], d0[:, 2]))
-    spread = np.arctan2(d0[:, 1], d0[:, 2])
-    axis = np.stack([np.zeros_like(spread), np.cos(spread), -np.sin(spread)], axis=-1)  # Rx(-s) e_y
+    """(N, 3, 3) segment directions in the digit's base frame -> (N, 4) spread, flex, flex, flex.
+
+    The flexion axis y' = (0, cos s, -sin s) is found from two kinds of evidence, each weighted by how
+    well it determines y': the first segment's direction (its y-z part is perpendicular to y'; strong
+    when the first flexion is far from 90 deg) and the bend-plane normals u_k x u_k+1 of consecutive
+    segments (parallel to y'; strong when the digit is curled). A curled digit whose first flexion
+    passes 90 deg (a fist) is then still read with the right spread and positive flexions.
+    """
+    directions = segments / np.linalg.norm(segments, axis=-1, keepdims=True)
+    d0 = directions[:, 0]
+    from_first = np.stack([np.zeros(len(d0)), d0[:, 2], -d0[:, 1]], axis=-1)  # +-|cos f| y'
+    bend = np.cross(directions[:, :-1], directions[:, 1:]).sum(axis=1)  # ~ (sin t1 + sin t2) y'
+    bend[:, 0] = 0.0  # y' is perpendicular to the palm normal in the model
+    first_strength = np.linalg.norm(from_first, axis=-1)
+    bend_strength = np.linalg.norm(bend, axis=-1)
+    # Trust the bend's sign of y' only where it is the stronger evidence (hyperextended joints bend the
+    # other way, but then the first segment is well conditioned).
+    flip = (np.einsum("nc,nc->n", from_first, bend) < 0.0) & (bend_strength > first_strength)
+    from_first[flip] *= -1.0
+    axis = from_first * first_strength[:, None] + bend * bend_strength[:, None]
+    norm = np.linalg.norm(axis, axis=-1, keepdims=True)
+    axis = np.where(norm > 1e-12, axis / np.maximum(norm, 1e-300), np.array([0.0, 1.0, 0.0]))
+    spread = np.arctan2(-axis[:, 2], axis[:, 1])
+    spread_direction = np.stack([np.zeros_like(spread), np.sin(spread), np.cos(spread)], axis=-1)  # Rx(-s) e_z
+    flex = np.arctan2(d0[:, 0], np.einsum("nc,nc->n", d0, spread_direction))
     # Project every segment onto the plane normal to the flexion axis (real data is not planar).
-    planar = segments - np.einsum("nkc,nc->nk", segments, axis)[..., None] * axis[:, None, :]
+    planar = directions - np.einsum("nkc,nc->nk", directions, axis)[..., None] * axis[:, None, :]
     u, v = planar[:, :-1], planar[:, 1:]
     sine = np.einsum("nkc,nc->nk", np.cross(u, v), axis)
     cosine = np.einsum("nkc,nkc->nk", u, v)

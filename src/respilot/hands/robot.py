@@ -20,12 +20,12 @@ from numpy.typing import NDArray
 from respilot.errors import InvalidInputError, ModelError, UnknownNameError
 from respilot.hands.description import HandDescription
 
-_DATA = "respilot.hands.data"
+_PACKAGE = "respilot.hands"
 
 
 def builtin_hands() -> tuple[str, ...]:
     """Names of the robot hands shipped with respilot (``"allegro_right"``, ...)."""
-    folder = resources.files(_DATA)
+    folder = resources.files(_PACKAGE).joinpath("data")
     return tuple(sorted(p.name.removesuffix(".yaml") for p in folder.iterdir() if p.name.endswith(".yaml")))
 
 
@@ -157,7 +157,7 @@ class RobotHand:
         known = builtin_hands()
         if name not in known:
             raise UnknownNameError("robot hand", name, known)
-        with resources.as_file(resources.files(_DATA) / f"{name}.yaml") as path:
+        with resources.as_file(resources.files(_PACKAGE).joinpath("data") / f"{name}.yaml") as path:
             return cls(HandDescription.from_yaml(path))
 
     @classmethod

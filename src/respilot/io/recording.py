@@ -18,6 +18,8 @@ from numpy.typing import NDArray
 from respilot.errors import InvalidInputError
 from respilot.frames import N_KEYPOINTS, HandFrame, canonicalize_keypoints
 from respilot.glove import N_GLOVE_ANGLES
+from respilot.hands.human import HumanHand
+from respilot.hands.human_inverse import glove_angles_from_keypoints
 from respilot.io.atomic import write_atomic
 
 DEFAULT_RATE_HZ = 100.0
@@ -40,6 +42,58 @@ class Recording:
         keypoints = None
         if self.keypoints_m is not None:
             keypoints = canonicalize_keypoints(self.keypoints_m[i], side=side)
+        return HandFrame(float(self.t_s[i]), angles, keypoints)
+
+    def completed(self, human_hand: HumanHand, *, side: str = "right", derive_angles: bool = True) -> Recording:
+        """Both halves for every frame, computed in batch: keypoints canonicalised (or from ``human_hand``
+        for angle-only recordings) and glove angles (or from the keypoints by the inverse human model).
+
+        Frames that cannot be converted (non-finite or degenerate data) are left as recorded, so that
+        :meth:`frame` still reports them one by one. With ``derive_angles=False`` glove angles are not derived
+        from keypoints (for keypoint-based methods, which do not read them).
+        """
+        if not derive_angles and self.glove_angles_rad is None:
+            if self.keypoints_m is None:
+                return self
+            good = np.isfinite(self.keypoints_m.reshape(len(self), -1)).all(axis=1)
+            try:
+                canonical = self.keypoints_m.copy()
+                canonical[good] = canonicalize_keypoints(self.keypoints_m[good], side=side)
+            except InvalidInputError:
+                return self
+            return _CanonicalRecording(self.t_s, canonical, None)
+        good = np.ones(len(self), dtype=bool)
+        for array in (self.keypoints_m, self.glove_angles_rad):
+            if array is not None:
+                good &= np.isfinite(array.reshape(len(self), -1)).all(axis=1)
+        keypoints = None if self.keypoints_m is None else self.keypoints_m.copy()
+        angles = None if self.glove_angles_rad is None else self.glove_angles_rad.copy()
+        rows = np.flatnonzero(good)
+        if rows.size == 0:
+            return self
+        try:
+            canonical = (
+                human_hand.keypoints(angles[rows])
+                if keypoints is None and angles is not None
+                else canonicalize_keypoints(keypoints[rows], side=side)  # type: ignore[index]
+            )
+        except InvalidInputError:
+            return self  # a degenerate frame somewhere: fall back to per-frame conversion and its errors
+        if keypoints is None:
+            keypoints = np.full((len(self), N_KEYPOINTS, 3), np.nan)
+        keypoints[rows] = canonical
+        if angles is None:
+            angles = np.full((len(self), N_GLOVE_ANGLES), np.nan)
+            angles[rows] = glove_angles_from_keypoints(canonical)
+        return _CanonicalRecording(self.t_s, keypoints, angles)
+
+
+class _CanonicalRecording(Recording):
+    """A recording whose keypoints are already canonical (from :meth:`Recording.completed`)."""
+
+    def frame(self, i: int, *, side: str = "right") -> HandFrame:
+        angles = None if self.glove_angles_rad is None else self.glove_angles_rad[i]
+        keypoints = None if self.keypoints_m is None else self.keypoints_m[i]
         return HandFrame(float(self.t_s[i]), angles, keypoints)
 
 

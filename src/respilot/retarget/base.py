@@ -19,7 +19,7 @@ from respilot.frames import HandFrame
 from respilot.hands.robot import RobotHand
 from respilot.optim.report import Status
 
-__all__ = ["RetargetResult", "Retargeter", "Status", "require_glove_angles"]
+__all__ = ["RetargetResult", "Retargeter", "Status", "glove_angles_of", "require_glove_angles"]
 
 
 class RetargetResult(NamedTuple):
@@ -47,6 +47,8 @@ class Retargeter(ABC):
 
     name: ClassVar[str]
     """Method name as used by ``respilot retarget --method``."""
+    needs_glove_angles: ClassVar[bool] = False
+    """True for methods that read glove angles (computed from keypoints when a frame has none)."""
 
     def __init__(self, hand: RobotHand) -> None:
         self.hand = hand
@@ -67,3 +69,13 @@ def require_glove_angles(frame: HandFrame, method: str) -> NDArray[np.float64]:
             f"retargeting method {method!r} needs glove angles, but the frame at t={frame.timestamp_s:g} s carries only keypoints"
         )
     return frame.glove_angles_rad
+
+
+def glove_angles_of(frame: HandFrame) -> NDArray[np.float64]:
+    """The frame's glove angles, computed from its keypoints by the inverse human model if it has none."""
+    if frame.glove_angles_rad is not None:
+        return frame.glove_angles_rad
+    from respilot.hands.human_inverse import glove_angles_from_keypoints
+
+    assert frame.keypoints_palm_m is not None  # a HandFrame always carries one of the two
+    return glove_angles_from_keypoints(frame.keypoints_palm_m)

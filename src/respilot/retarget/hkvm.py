@@ -137,6 +137,21 @@ class HKVMConfig:
             raise ConfigError(f"{source}: malformed HKVM preset: {error}") from None
         return cls(**kwargs)
 
+    def to_dict(self) -> dict[str, Any]:
+        """The preset form of this config (``from_dict(to_dict())`` gives it back)."""
+        return {
+            "method": "hkvm",
+            "beta": self.beta,
+            "gamma": self.gamma,
+            "vectors": [list(pair) for pair in self.vectors],
+            "solver": self.solver,
+            "time_budget_ms": self.time_budget_ms,
+            "cold_start_both_solvers": self.cold_start_both_solvers,
+            "newton": {f.name: getattr(self.newton, f.name) for f in fields(NewtonOptions)},
+            "slsqp": {f.name: getattr(self.slsqp, f.name) for f in fields(SlsqpOptions)},
+            "human_hand": {"length_m": self.human_hand_length_m, "breadth_m": self.human_hand_breadth_m},
+        }
+
     def with_(self, **changes: Any) -> HKVMConfig:
         """A copy with some fields changed (``config.with_(solver="slsqp")``)."""
         return replace(self, **changes)

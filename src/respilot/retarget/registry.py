@@ -5,19 +5,43 @@ from __future__ import annotations
 from collections.abc import Callable
 from pathlib import Path
 
-from respilot.errors import UnknownNameError
+from respilot.errors import MissingInputError, UnknownNameError
 from respilot.hands.robot import RobotHand
 from respilot.retarget.base import Retargeter
 from respilot.retarget.hkvm import HKVMConfig, HKVMRetargeter
 
 
-def _build_hkvm(hand: RobotHand, preset: str | Path | None) -> Retargeter:
+def _build_hkvm(hand: RobotHand, preset: str | Path | None, calibration: str | Path | None) -> Retargeter:
     config = HKVMConfig.from_preset("hkvm") if preset is None else HKVMConfig.from_yaml(preset)
     return HKVMRetargeter(hand, config)
 
 
-_BUILDERS: dict[str, Callable[[RobotHand, str | Path | None], Retargeter]] = {
+def _needs_calibration(method: str, calibration: str | Path | None, hand: RobotHand):  # type: ignore[no-untyped-def]
+    if calibration is None:
+        raise MissingInputError(
+            f"method {method!r} needs an operator calibration (respilot calibrate ... --out FILE; then --calibration FILE)"
+        )
+    from respilot.calibration.file import load_calibration
+
+    return load_calibration(calibration, hand=hand)
+
+
+def _build_resgp(hand: RobotHand, preset: str | Path | None, calibration: str | Path | None) -> Retargeter:
+    from respilot.retarget.residual import ResGPRetargeter
+
+    return ResGPRetargeter(hand, _needs_calibration("resgp", calibration, hand))
+
+
+def _build_gp(hand: RobotHand, preset: str | Path | None, calibration: str | Path | None) -> Retargeter:
+    from respilot.retarget.learned import GPRetargeter
+
+    return GPRetargeter(hand, _needs_calibration("gp", calibration, hand))
+
+
+_BUILDERS: dict[str, Callable[[RobotHand, str | Path | None, str | Path | None], Retargeter]] = {
     "hkvm": _build_hkvm,
+    "gp": _build_gp,
+    "resgp": _build_resgp,
 }
 
 
@@ -26,10 +50,13 @@ def method_names() -> tuple[str, ...]:
     return tuple(_BUILDERS)
 
 
-def build_retargeter(method: str, hand: RobotHand, *, preset: str | Path | None = None) -> Retargeter:
-    """A retargeter by method name, configured from its shipped preset or a preset file."""
+def build_retargeter(
+    method: str, hand: RobotHand, *, preset: str | Path | None = None, calibration: str | Path | None = None
+) -> Retargeter:
+    """A retargeter by method name, configured from its shipped preset or a preset file; the learned
+    methods (``gp``, ``resgp``) load the operator's calibration file."""
     try:
         builder = _BUILDERS[method]
     except KeyError:
         raise UnknownNameError("retargeting method", method, _BUILDERS) from None
-    return builder(hand, preset)
+    return builder(hand, preset, calibration)
