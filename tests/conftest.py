@@ -1,10 +1,16 @@
 from __future__ import annotations
 
-import numpy as np
-import pytest
+import os
 
-from respilot.hands.human import HumanHand
-from respilot.hands.robot import RobotHand
+# One BLAS thread before numpy loads, as respilot itself arranges for its users (see respilot/__init__.py).
+for _variable in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_variable, "1")
+
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+from respilot.hands.human import HumanHand  # noqa: E402
+from respilot.hands.robot import RobotHand  # noqa: E402
 
 
 @pytest.fixture(scope="session")

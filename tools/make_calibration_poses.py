@@ -6,8 +6,16 @@ Poses are specified by intent and solved here, on both hands, by the same rules:
 
 - ``pinch(f, where)``: thumb tip and finger f's tip touching (robot: keypoints 24 mm apart, the two
   12 mm fingertip spheres in contact; human: 12 mm, pad to pad), with the pinch point as close to the
-  palm as the hand allows without entering it (``near``), as far from the palm as it allows (``far``),
-  or at the midpoint of those two (``half``: the paper's halfway points).
+  base of finger f as the hand allows without entering the palm (``near``: the finger curled in and the
+  thumb brought over to it), as far from the palm centre as the hand allows (``far``: the finger nearly
+  straight), or at the midpoint of those two (``half``: the paper's halfway points). The pinching
+  finger's spread stays within 10 deg (people pinch without splaying the finger) and, on the robot, the
+  thumb's and the finger's medial and distal links keep a capsule diameter (22 mm) apart. Measuring
+  ``near`` from each finger's own base, not one palm point, makes the thumb meet each finger where that
+  finger is, so the three near pinches are three different thumb configurations (one palm point sends
+  the thumb to the same corner of its range for all three: contradictory labels for one thumb input);
+  measuring ``far`` from the palm centre keeps the far pinch from becoming a table top (the point
+  farthest from a finger's base is reached with the finger straight at 90 deg).
 - ``thumb_at(target)``: the thumb tip at a point given in the palm frame (robot in metres; human in
   hand lengths), e.g. down at the base of the palm or out to the side, clear of the space above it.
 - explicit joint angles (degrees) for poses that are joint-space extremes (flat hand, fist, spread,
@@ -39,6 +47,28 @@ HUMAN_TOUCH_M = 0.012  # pad to pad
 ROBOT_PALM_FRONT_X = 0.0111 + 0.012 + 0.006  # palm front face + tip radius + clearance
 HUMAN_PALM_FRONT_X = 0.025  # keypoints lie on the bones, about a finger-thickness from the skin
 HUMAN_TIPS = {"thumb": 4, "index": 8, "middle": 12, "ring": 16}
+
+
+_PIN_DATA = ROBOT.pinocchio_model.createData()
+# Joint origins along each robot finger after which its medial and distal links run, then the tip frame.
+_CHAINS = {
+    "index": ("joint_2.0", "joint_3.0", "link_3.0_tip"),
+    "middle": ("joint_6.0", "joint_7.0", "link_7.0_tip"),
+    "ring": ("joint_10.0", "joint_11.0", "link_11.0_tip"),
+    "thumb": ("joint_14.0", "joint_15.0", "link_15.0_tip"),
+}
+LINK_CLEARANCE_M = 0.022  # two links' 12 mm capsule proxies just touching (less 2 mm of rubber give)
+
+
+def robot_link_points(q: np.ndarray, finger: str) -> np.ndarray:
+    """Points along a robot finger's medial and distal links (palm frame), for a capsule collision proxy."""
+    import pinocchio as pin
+
+    model = ROBOT.pinocchio_model
+    pin.framesForwardKinematics(model, _PIN_DATA, ROBOT.to_pinocchio(q))
+    ends = [_PIN_DATA.oMf[model.getFrameId(name)].translation for name in _CHAINS[finger]]
+    s = np.linspace(0.0, 1.0, 5)[:, None]
+    return np.vstack([ends[0] + s * (ends[1] - ends[0]), ends[1] + s[1:] * (ends[2] - ends[1])])
 
 
 def deg(values: list[float]) -> np.ndarray:
@@ -73,11 +103,21 @@ class Side:
         if robot:
             self.lower, self.upper = ROBOT.lower_rad + MARGIN_RAD, ROBOT.upper_rad - MARGIN_RAD
             self.touch, self.palm_x = ROBOT_TOUCH_M, ROBOT_PALM_FRONT_X
-            self.origin = np.zeros(3)
         else:
             self.lower, self.upper = HUMAN_RANGE_RAD[:, 0], HUMAN_RANGE_RAD[:, 1]
             self.touch, self.palm_x = HUMAN_TOUCH_M, HUMAN_PALM_FRONT_X
-            self.origin = HUMAN.keypoints(np.zeros(20))[9] * [0, 0, 0.5]  # palm centre
+
+    def finger_base(self, finger: str) -> np.ndarray:
+        """Where finger f leaves the palm (robot: its first joint; human: its MCP at rest)."""
+        if self.robot:
+            model = ROBOT.pinocchio_model
+            data = model.createData()
+            import pinocchio as pin
+
+            pin.framesForwardKinematics(model, data, ROBOT.to_pinocchio(np.zeros(16)))
+            first = ROBOT.joint_names[ROBOT.fingers[finger].start]
+            return data.oMi[model.getJointId(first)].translation.copy()
+        return HUMAN.keypoints(np.zeros(20))[HUMAN_TIPS[finger] - 3]
 
     def slice(self, finger: str) -> slice:
         return ROBOT.fingers[finger] if self.robot else DIGIT_SLICES[finger]
@@ -89,8 +129,15 @@ class Side:
         keypoints = HUMAN.keypoints(x)
         return {f: keypoints[i] for f, i in HUMAN_TIPS.items()}
 
-    def solve(self, base: np.ndarray, fingers: list[str], cost, constraints) -> np.ndarray:  # type: ignore[no-untyped-def]
+    def solve(self, base: np.ndarray, fingers: list[str], cost, constraints, *, spread_deg: float | None = None) -> np.ndarray:  # type: ignore[no-untyped-def]
         index = np.concatenate([np.arange(20)[self.slice(f)] for f in fingers])
+        lower, upper = self.lower.copy(), self.upper.copy()
+        if spread_deg is not None and not self.robot:
+            for f in fingers:
+                if f != "thumb":
+                    first = self.slice(f).start
+                    lower[first] = max(lower[first], -np.deg2rad(spread_deg))
+                    upper[first] = min(upper[first], np.deg2rad(spread_deg))
 
         def full(z: np.ndarray) -> np.ndarray:
             x = base.copy()
@@ -106,7 +153,7 @@ class Side:
                 lambda z: cost(full(z)) + 1e-4 * np.sum((z - base[index]) ** 2),
                 start,
                 method="SLSQP",
-                bounds=list(zip(self.lower[index], self.upper[index], strict=True)),
+                bounds=list(zip(lower[index], upper[index], strict=True)),
                 constraints=[{"type": kind, "fun": (lambda z, g=g: g(full(z)))} for kind, g in constraints],
                 options={"maxiter": 500, "ftol": 1e-12},
             )
@@ -120,6 +167,21 @@ class Side:
             raise RuntimeError(f"no feasible solution for {fingers} on the {'robot' if self.robot else 'human'} hand")
         return best[1]
 
+    def links_apart(self, pairs: list[tuple[str, str]]):  # type: ignore[no-untyped-def]
+        """Robot: the medial and distal links of each pair stay a capsule diameter apart (no
+        interpenetration beyond the fingertip contact); human: the tips stay a pad apart."""
+        if self.robot:
+
+            def gaps(x: np.ndarray) -> np.ndarray:
+                out = []
+                for a, b in pairs:
+                    pa, pb = robot_link_points(x, a), robot_link_points(x, b)
+                    out.append(np.linalg.norm(pa[:, None] - pb[None], axis=-1).ravel() - LINK_CLEARANCE_M)
+                return np.concatenate(out)
+
+            return ("ineq", gaps)
+        return ("ineq", lambda x: np.array([np.linalg.norm(self.tips(x)[a] - self.tips(x)[b]) - self.touch for a, b in pairs]))
+
     def clear_of_palm(self, fingers: list[str]):  # type: ignore[no-untyped-def]
         return ("ineq", lambda x: np.array([self.tips(x)[f][0] - self.palm_x for f in fingers]))
 
@@ -131,18 +193,17 @@ class Side:
             tips = self.tips(x)
             return 0.5 * (tips["thumb"] + tips[finger])
 
+        origin = self.finger_base(finger)
+        constraints = [touching, self.clear_of_palm(fingers)]
+        if self.robot:
+            constraints.append(self.links_apart([("thumb", finger)]))
         if where == "near":
-            return self.solve(
-                base, fingers, lambda x: np.linalg.norm(centre(x) - self.origin) ** 2, [touching, self.clear_of_palm(fingers)]
-            )
+            return self.solve(base, fingers, lambda x: np.linalg.norm(centre(x) - origin) ** 2, constraints, spread_deg=10)
         if where == "far":
-            return self.solve(
-                base, fingers, lambda x: -np.linalg.norm(centre(x) - self.origin), [touching, self.clear_of_palm(fingers)]
-            )
+            palm = np.zeros(3) if self.robot else HUMAN.keypoints(np.zeros(20))[9] * [0, 0, 0.5]  # palm centre
+            return self.solve(base, fingers, lambda x: -np.linalg.norm(centre(x) - palm), constraints, spread_deg=10)
         assert half_target is not None
-        return self.solve(
-            base, fingers, lambda x: np.sum((centre(x) - half_target) ** 2), [touching, self.clear_of_palm(fingers)]
-        )
+        return self.solve(base, fingers, lambda x: np.sum((centre(x) - half_target) ** 2), constraints, spread_deg=10)
 
     def thumb_at(self, base: np.ndarray, target: np.ndarray) -> np.ndarray:
         return self.solve(
@@ -156,11 +217,12 @@ class Side:
             "ineq",
             lambda x: np.array([1.5 * self.touch - np.linalg.norm(self.tips(x)["thumb"] - self.tips(x)[f]) for f in others]),
         )
+        pairs = [(a, b) for i, a in enumerate(fingers) for b in fingers[i + 1 :]]
         return self.solve(
             base,
             fingers,
             lambda x: sum(np.linalg.norm(self.tips(x)["thumb"] - self.tips(x)[f]) ** 2 for f in others),
-            [touching, self.clear_of_palm(fingers)],
+            [touching, self.clear_of_palm(fingers), self.links_apart(pairs)],
         )
 
 
@@ -235,8 +297,8 @@ def main() -> None:
         (
             "thumb_palm_centre",
             "Lay your thumb across the palm with its tip over the middle of the palm (halfway to the base).",
-            np.array([0.035, -0.005, -0.02]),
-            np.array([0.15, -0.02, 0.32]) * hl,
+            np.array([0.035, -0.005, -0.045]),
+            np.array([0.15, -0.02, 0.25]) * hl,
         ),
         (
             "thumb_out",
@@ -248,7 +310,7 @@ def main() -> None:
             "thumb_up",
             "Lift your thumb straight up, away from the palm (as if hitch-hiking with a flat hand).",
             np.array([0.12, 0.05, -0.05]),
-            np.array([0.45, 0.3, 0.3]) * hl,
+            {"thumb": [25, 35, 0, 0]},  # explicit: a straight thumb lifted palmar (a target would let it bend)
         ),
         (
             "thumb_index_side",
@@ -257,6 +319,7 @@ def main() -> None:
             np.array([0.08, 0.2, 0.45]) * hl,
         ),
     ]
+    straight_fingers: dict[str, list[float]] = {f: [0, 0, 0, 0] for f in ("index", "middle", "ring", "pinky")}
     for pose_id, instruction, robot_target, human_target in thumb_targets:
         add(
             pose_id,
@@ -264,7 +327,9 @@ def main() -> None:
             ["thumb"],
             instruction + " Keep the fingers straight.",
             robot.thumb_at(robot_base(flat_fingers), robot_target),
-            human.thumb_at(human_base({f: [0, 0, 0, 0] for f in ("index", "middle", "ring", "pinky")}), human_target),
+            human_base({**straight_fingers, **human_target})
+            if isinstance(human_target, dict)
+            else human.thumb_at(human_base(straight_fingers), human_target),
         )
     explicit = [
         (
@@ -273,7 +338,7 @@ def main() -> None:
             ["thumb", "index", "middle", "ring"],
             "Hold your hand flat, fingers straight and together, thumb alongside.",
             {"index": [0, 0, 0, 0], "middle": [0, 0, 0, 0], "ring": [0, 0, 0, 0], "thumb": [16.8, 0, 0, 0]},
-            {"thumb": [0, -20, 0, 0], "index": [0, 0, 0, 0], "middle": [0, 0, 0, 0], "ring": [0, 0, 0, 0], "pinky": [0, 0, 0, 0]},
+            {"thumb": [0, 0, 0, 0], "index": [0, 0, 0, 0], "middle": [0, 0, 0, 0], "ring": [0, 0, 0, 0], "pinky": [0, 0, 0, 0]},
         ),
         (
             "fist",
@@ -306,7 +371,7 @@ def main() -> None:
         (
             "spread",
             "hand",
-            ["thumb", "index", "middle", "ring"],
+            ["thumb", "index", "ring"],
             "Spread all fingers and the thumb as wide as you can, fingers straight.",
             {"index": [25, 10, 0, 0], "middle": [0, 10, 0, 0], "ring": [-25, 10, 0, 0], "thumb": [16.8, 0, 0, 0]},
             {
@@ -318,12 +383,13 @@ def main() -> None:
             },
         ),
         (
-            "fingers_together",
+            "claw",
             "fingers",
             ["index", "middle", "ring"],
-            "Squeeze your straight fingers together, as close as they go.",
-            {"index": [-25, 10, 0, 0], "middle": [0, 10, 0, 0], "ring": [25, 10, 0, 0]},
-            {"index": [-12, 5, 0, 0], "middle": [0, 5, 0, 0], "ring": [10, 5, 0, 0], "pinky": [12, 5, 0, 0]},
+            "Spread your fingers wide and curl them halfway, like a claw holding a large ball from above.",
+            # The Allegro's abduction turns a finger about its own axis: it spreads the fingers only once they bend.
+            {"index": [25, 40, 40, 28], "middle": [0, 40, 40, 28], "ring": [-25, 40, 40, 28]},
+            {"index": [30, 40, 40, 25], "middle": [5, 40, 40, 25], "ring": [-18, 40, 40, 25], "pinky": [-28, 40, 40, 25]},
         ),
         (
             "hook",

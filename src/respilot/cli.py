@@ -146,6 +146,8 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
         samples, hand, library, operator=who, fitter=args.fitter, seed=args.seed, progress=lambda t: say("  " + t)
     )
     save_calibration(calibration, args.out)
+    for warning in calibration.warnings:
+        print(f"warning: {warning}", file=sys.stderr)
     seconds = sum(m.fit_seconds for m in calibration.residual.values())
     lml = ", ".join(f"{f} {m.log_marginal_likelihood:.1f}" for f, m in calibration.residual.items())
     print(f"calibrated {who['name']} on {len(samples)} poses; Res-GP fit {seconds:.2f} s; log marginal likelihood {lml}")

@@ -5,7 +5,7 @@ Layout (schema 1)::
     {"format": "respilot-calibration", "schema": 1, "respilot": "0.1.0", "created_utc": ...,
      "robot": {"name": ..., "joint_names": [...]},
      "pose_library": {"id": ..., "sha256": ...},
-     "operator": {...}, "hkvm": {... HKVM preset ...},
+     "operator": {...}, "warnings": [...], "hkvm": {... HKVM preset ...},
      "samples": [{"pose": id, "active": [...], "glove_angles_rad": [20], "keypoints_palm_m": [[3] x 21] | null,
                   "robot_q_rad": [n]}, ...],
      "models": {"resgp" | "gp": {finger: {"inputs_rad", "targets", "lengthscales_rad", "noise_std",
@@ -85,6 +85,7 @@ def calibration_to_json(calibration: Calibration) -> dict[str, Any]:
         "robot": {"name": calibration.hand_name, "joint_names": list(calibration.joint_names)},
         "pose_library": {"id": calibration.library_id, "sha256": calibration.library_digest},
         "operator": calibration.operator,
+        "warnings": list(calibration.warnings),
         "hkvm": calibration.hkvm,
         "samples": [
             {
@@ -162,6 +163,7 @@ def load_calibration(path: str | Path, *, hand: RobotHand | None = None) -> Cali
             residual={f: _model_from_json(f, m) for f, m in document["models"]["resgp"].items()},
             direct={f: _model_from_json(f, m) for f, m in document["models"]["gp"].items()},
             created_utc=str(document["created_utc"]),
+            warnings=tuple(str(w) for w in document.get("warnings", [])),
         )
     except (KeyError, TypeError, ValueError) as error:
         raise CalibrationError(f"calibration file {path} is malformed: {error!r}") from None

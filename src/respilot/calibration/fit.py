@@ -7,7 +7,9 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-from respilot.calibration.dataset import build_datasets
+import numpy as np
+
+from respilot.calibration.dataset import FingerDataset, build_datasets
 from respilot.calibration.model import Calibration, FingerModel
 from respilot.calibration.poses import PoseLibrary
 from respilot.calibration.recording import CalibrationSample
@@ -17,6 +19,30 @@ from respilot.hands.robot import RobotHand
 from respilot.retarget.hkvm import HKVMConfig, HKVMRetargeter
 
 FITTERS = ("lbfgs", "adam")
+CONFLICT_INPUT_RAD = 0.05
+CONFLICT_LABEL_RAD = 0.1
+
+
+def conflicting_poses(datasets: dict[str, FingerDataset], hand: RobotHand) -> list[str]:
+    """Pairs of poses a finger's GP cannot tell apart: the operator's digit angles within 0.05 rad
+    (about 3 deg) of each other, the robot labels more than 0.1 rad apart. The GP averages such labels,
+    so neither pose is reproduced; the operator should redo one of them."""
+    messages = []
+    for finger, data in datasets.items():
+        inputs = data.inputs_rad
+        labels = data.label_targets.reshape(len(inputs), -1, 2)
+        angles = np.arctan2(labels[..., 1], labels[..., 0])
+        for i in range(len(inputs)):
+            for j in range(i + 1, len(inputs)):
+                gap = np.abs(np.angle(np.exp(1j * (inputs[i] - inputs[j])))).max()
+                label_gap = np.abs(angles[i] - angles[j]).max()
+                if gap < CONFLICT_INPUT_RAD and label_gap > CONFLICT_LABEL_RAD:
+                    messages.append(
+                        f"{finger}: poses {data.pose_ids[i]} and {data.pose_ids[j]} were matched with the same hand shape "
+                        f"({np.rad2deg(gap):.1f} deg apart) but ask for robot configurations {label_gap:.2f} rad apart; "
+                        "redo one of them"
+                    )
+    return messages
 
 
 def fit_finger(finger: str, inputs: Any, targets: Any, *, fitter: str, constant_mean: bool, seed: int) -> FingerModel:
@@ -45,6 +71,7 @@ def calibrate(
     library.check_hand(hand)
     config = hkvm_config if hkvm_config is not None else HKVMConfig.from_preset("hkvm")
     datasets = build_datasets(samples, HKVMRetargeter(hand, config))
+    warnings = conflicting_poses(datasets, hand)
     residual, direct = {}, {}
     for finger, data in datasets.items():
         if progress is not None:
@@ -64,5 +91,6 @@ def calibrate(
         samples=tuple(samples),
         residual=residual,
         direct=direct,
+        warnings=tuple(warnings),
         created_utc=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
     )

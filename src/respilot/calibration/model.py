@@ -54,6 +54,7 @@ class Calibration:
         residual: per finger, the Res-GP model (zero mean).
         direct: per finger, the direct GP baseline (constant mean).
         created_utc: ISO time stamp.
+        warnings: problems found in the recorded data (e.g. two poses matched with the same hand shape).
     """
 
     hand_name: str
@@ -66,6 +67,7 @@ class Calibration:
     residual: dict[str, FingerModel]
     direct: dict[str, FingerModel]
     created_utc: str
+    warnings: tuple[str, ...] = ()
 
     def check_hand(self, hand: RobotHand) -> None:
         """Raise CalibrationError unless this calibration was made for ``hand``."""

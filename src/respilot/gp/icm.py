@@ -23,6 +23,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 from scipy.linalg import cho_factor, cho_solve
+from scipy.linalg.lapack import dpotrf as _dpotrf
+from scipy.linalg.lapack import dpotri as _dpotri
+from scipy.linalg.lapack import dtrtri as _dtrtri
 from scipy.optimize import minimize
 
 from respilot.errors import InvalidInputError
@@ -133,11 +136,15 @@ class MarginalLikelihood:
         inverse_squared = 1.0 / lengthscales**2
         kernel = np.exp(-0.5 * (self._squared_differences @ inverse_squared))
         k_sigma = kernel + (noise_std**2 + NOISE_VARIANCE_FLOOR) * self._eye_n
-        cholesky = np.linalg.cholesky(k_sigma)  # raises LinAlgError when not positive definite
-        inv_sigma = np.linalg.inv(k_sigma)
+        # Direct LAPACK calls: this runs thousands of times per fit and numpy's wrappers cost more than the maths.
+        cholesky, info = _dpotrf(k_sigma, lower=1, clean=1)
+        if info != 0:
+            raise np.linalg.LinAlgError("the kernel matrix is not positive definite")
+        inv_lower_sigma, _ = _dpotri(cholesky, lower=1)
+        inv_sigma = np.tril(inv_lower_sigma) + np.tril(inv_lower_sigma, -1).T
         targets = self.targets - vector[self._tril_end :] if self.constant_mean else self.targets
         a_y = inv_sigma @ targets  # K_sigma^-1 Y
-        inv_lower = np.linalg.inv(lower)
+        inv_lower, _ = _dtrtri(lower, lower=1)
         b = inv_lower.T @ inv_lower  # K_t^-1
         w = a_y @ b  # K_sigma^-1 Y K_t^-1
         fit = float(np.sum(w * targets))
@@ -186,10 +193,15 @@ def _bounds(d: int, t: int, constant_mean: bool) -> list[tuple[float | None, flo
 
 
 def fit_lbfgs(
-    inputs: object, targets: object, *, constant_mean: bool = False, restarts: int = 2, seed: int = 0
+    inputs: object, targets: object, *, constant_mean: bool = False, restarts: int = 5, seed: int = 0
 ) -> tuple[IcmParameters, float]:
     """Maximise the exact log marginal likelihood with L-BFGS-B (analytic gradient), from a data-scaled
-    start and ``restarts`` seeded perturbations of it; returns the best parameters and their value."""
+    start and up to ``restarts`` seeded perturbations of it; returns the best parameters and their value.
+
+    The likelihood of a dozen poses is multi-modal (lengthscales trade off against each other): with two
+    restarts one synthetic operator's index finger ended 2.6 nats below the paper's Adam fit, with five
+    every tested operator reached it.
+    """
     x, y = _check_data(inputs, targets)
     problem = MarginalLikelihood(x, y, constant_mean=constant_mean)
     bounds = _bounds(x.shape[1], y.shape[1], constant_mean)
@@ -203,11 +215,29 @@ def fit_lbfgs(
         value, gradient = problem(vector)
         return -value, -gradient
 
-    options = {"maxiter": 1500, "ftol": 1e-12, "gtol": 1e-6}
+    # Screen every start with a short run, then converge the three most promising: most of the cost of a
+    # multi-start fit is spent polishing optima that lose anyway. (Screening 60 iterations and polishing two
+    # misranked one tested operator by 2.6 nats; 150 and three did not.)
+    screened: list[tuple[float, NDArray[np.float64]]] = []
     for attempt in range(restarts + 1):
         initial = start if attempt == 0 else np.clip(start + rng.normal(scale=0.5, size=start.shape), low, high)
         try:
-            result = minimize(negative, initial, jac=True, method="L-BFGS-B", bounds=bounds, options=options)
+            result = minimize(negative, initial, jac=True, method="L-BFGS-B", bounds=bounds, options={"maxiter": 150})
+        except np.linalg.LinAlgError:
+            continue
+        if np.isfinite(result.fun):
+            screened.append((-float(result.fun), result.x))
+    screened.sort(key=lambda item: -item[0])
+    for _, candidate in screened[:3]:
+        try:
+            result = minimize(
+                negative,
+                candidate,
+                jac=True,
+                method="L-BFGS-B",
+                bounds=bounds,
+                options={"maxiter": 1000, "ftol": 1e-11, "gtol": 1e-6},
+            )
         except np.linalg.LinAlgError:
             continue
         if np.isfinite(result.fun) and -result.fun > best_value:
