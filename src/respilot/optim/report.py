@@ -20,6 +20,10 @@ class Status(str, enum.Enum):
     """The time budget stopped the solver; the best point so far is returned."""
     ROUNDOFF = "roundoff_limited"
     """The solver could not make progress at machine precision (as good as converged)."""
+    INFEASIBLE = "infeasible"
+    """The requested constraint cannot be met; the closest feasible configuration is returned."""
+    STALE = "stale"
+    """The input went stale; the last safe command is held."""
     HELD = "held"
     """The solve failed (non-finite values, solver error); the previous safe output is returned."""
 
