@@ -4,6 +4,7 @@
     respilot retarget IN.npz --out OUT.npz [--method hkvm] [--hand NAME | --urdf PATH --hand-yaml PATH]
     respilot calibrate (--synthetic | --recording REC.npz) --out CALIBRATION.json
     respilot calibration-sheet --out docs/calibration_poses.png
+    respilot teleop --recording SESSION.npz [--calibration FILE] --out COMMANDS.npz [--toggle 1.5:index ...]
     respilot hands
 
 Errors from bad input are printed as one line naming what was wrong, with exit status 2.
@@ -37,7 +38,7 @@ def _load_hand(args: argparse.Namespace):  # type: ignore[no-untyped-def]
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
-    from respilot.bench.runner import format_report, run_benchmarks, write_report
+    from respilot.bench.runner import format_report, plot_pipeline_timing, run_benchmarks, write_report
 
     hand = _load_hand(args)
     report = run_benchmarks(
@@ -51,6 +52,9 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     if args.json:
         write_report(report, args.json)
         print(f"wrote {args.json}", file=sys.stderr)
+        plot = plot_pipeline_timing(report, args.json.with_name(args.json.stem + "_pipeline.png"))
+        if plot is not None:
+            print(f"wrote {plot}", file=sys.stderr)
     return 0
 
 
@@ -183,6 +187,65 @@ def _cmd_sheet(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_teleop(args: argparse.Namespace) -> int:
+    from respilot.constraints import ConstraintConfig, ConstraintProjector
+    from respilot.io.recording import load_recording
+    from respilot.io.toggles import ConstraintToggles, EvdevToggles, ScriptedToggles, TerminalToggles, ToggleEvent
+    from respilot.pipeline import Controller, ControllerConfig, LoopRunner, Pipeline, RecordedFrames, RecordingSink
+    from respilot.retarget.registry import build_retargeter
+
+    hand = _load_hand(args)
+    method = args.method or ("resgp" if args.calibration else "hkvm")
+    retargeter = build_retargeter(method, hand, calibration=args.calibration)
+    recording = load_recording(args.recording)
+    human = getattr(getattr(retargeter, "hkvm", retargeter), "human_hand", None)
+    recording = recording.completed(human if human is not None else HumanHand(), derive_angles=retargeter.needs_glove_angles)
+    frames = [recording.frame(i) for i in range(len(recording))]
+    fingers = tuple(f for f in hand.fingertips if f != "thumb")
+    toggles: object = None
+    if args.pedal:
+        toggles = EvdevToggles(args.pedal, grab=True)
+    elif args.keys:
+        toggles = TerminalToggles()
+        print("keys 1 / 2 / 3 toggle the index / middle / ring constraint", file=sys.stderr)
+    elif args.toggle:
+        events = []
+        for item in args.toggle:
+            time_text, _, finger = item.partition(":")
+            try:
+                events.append(ToggleEvent(float(time_text), finger, "scripted"))
+            except ValueError:
+                raise InvalidInputError(f"--toggle takes TIME:FINGER (e.g. 1.5:index), got {item!r}") from None
+        toggles = ScriptedToggles(events)
+    pipeline = Pipeline(
+        retargeter,
+        ConstraintProjector(hand, ConstraintConfig(distance_m=args.distance)),
+        ConstraintToggles(fingers, initial=args.constrain),
+    )
+    config = ControllerConfig(control_rate_hz=args.rate, max_joint_speed_rad_s=args.speed_limit)
+    sink = RecordingSink(args.out, hand.joint_names)
+    duration = float(recording.t_s[-1] - recording.t_s[0]) + 1.0 / args.rate
+    runner = LoopRunner(Controller(pipeline, config), RecordedFrames(frames), sink, toggles=toggles)  # type: ignore[arg-type]
+    try:
+        stats = runner.run(duration_s=duration, realtime=args.realtime)
+    finally:
+        if toggles is not None:
+            toggles.close()  # type: ignore[attr-defined]
+    totals = np.array([r.timings.total_ms for r in stats.results]) if stats.results else np.zeros(1)
+    statuses: dict[str, int] = {}
+    for result in stats.results:
+        statuses[str(result.status)] = statuses.get(str(result.status), 0) + 1
+    toggled = sum(len(r.toggles) for r in stats.results)
+    print(
+        f"{method}: {stats.frames} frames, {stats.ticks} control ticks at {args.rate:g} Hz, {toggled} toggles; "
+        f"pipeline median {np.median(totals):.3f} ms, p99 {np.percentile(totals, 99):.3f} ms; statuses {statuses}"
+    )
+    if stats.late_ticks:
+        print(f"warning: {stats.late_ticks} control ticks ran late", file=sys.stderr)
+    print(f"wrote {args.out}")
+    return 0
+
+
 def _cmd_hands(args: argparse.Namespace) -> int:
     from respilot.hands.robot import RobotHand, builtin_hands
 
@@ -256,6 +319,22 @@ def build_parser() -> argparse.ArgumentParser:
     sheet.add_argument("--library", default="allegro_right_v1", help="calibration pose library")
     add_hand_options(sheet)
     sheet.set_defaults(run=_cmd_sheet)
+
+    teleop = commands.add_parser("teleop", help="run the real-time pipeline (Algorithm 2 + filter) on a recording")
+    teleop.add_argument("--recording", type=Path, required=True, help="operator recording (.npz, as for retarget)")
+    teleop.add_argument("--out", type=Path, required=True, help="command recording to write (.npz: t, q, status, joint_names)")
+    teleop.add_argument("--method", choices=("hkvm", "resgp"), help="base method (default: resgp with --calibration, else hkvm)")
+    teleop.add_argument("--calibration", type=Path, help="operator calibration file (for resgp)")
+    teleop.add_argument("--toggle", nargs="+", metavar="TIME:FINGER", help="scripted constraint toggles, e.g. 1.5:index 4:index")
+    teleop.add_argument("--keys", action="store_true", help="toggle with keys 1/2/3 in this terminal (use with --realtime)")
+    teleop.add_argument("--pedal", type=Path, help="toggle with a foot pedal: its /dev/input/eventN device")
+    teleop.add_argument("--constrain", nargs="*", default=[], metavar="FINGER", help="fingers constrained from the start")
+    teleop.add_argument("--distance", type=float, default=0.01, help="fingertip-to-thumb distance of a constraint [m]")
+    teleop.add_argument("--rate", type=float, default=300.0, help="control rate [Hz] (default 300)")
+    teleop.add_argument("--speed-limit", type=float, help="per-joint command speed limit [rad/s]")
+    teleop.add_argument("--realtime", action="store_true", help="run on the wall clock instead of as fast as possible")
+    add_hand_options(teleop)
+    teleop.set_defaults(run=_cmd_teleop)
 
     hands = commands.add_parser("hands", help="list the built-in robot hands")
     hands.set_defaults(run=_cmd_hands)

@@ -28,7 +28,7 @@ from respilot.bench.trajectory import benchmark_trajectory
 from respilot.frames import HandFrame
 from respilot.hands.human import HumanHand
 from respilot.hands.robot import RobotHand
-from respilot.io.atomic import write_text_atomic
+from respilot.io.atomic import write_atomic, write_text_atomic
 from respilot.optim import SlsqpSolver
 from respilot.retarget.hkvm import HKVMConfig, HKVMRetargeter
 
@@ -204,12 +204,101 @@ def bench_gp_fit_operator(context: BenchContext) -> dict[str, Any]:
     }
 
 
+PIPELINE_CASES: dict[str, tuple[str, ...]] = {
+    "pipeline_unconstrained": (),
+    "pipeline_index": ("index",),
+    "pipeline_index_middle": ("index", "middle"),
+}
+STAGES = ("toggles_ms", "base_ms", "residual_ms", "constraint_ms")
+
+
+def _pipeline_run(context: BenchContext, name: str) -> dict[str, Any]:
+    """Algorithm 2 per frame (Res-GP + constraints) with a fixed R_c; cached per case."""
+    key = f"pipeline:{name}"
+    if key not in context.cache:
+        from respilot.constraints import ConstraintConfig, ConstraintProjector
+        from respilot.io.toggles import ConstraintToggles
+        from respilot.pipeline.core import Pipeline
+        from respilot.retarget.residual import ResGPRetargeter
+
+        constrained = PIPELINE_CASES[name]
+        fingers = tuple(f for f in context.hand.fingertips if f != "thumb")
+        pipeline = Pipeline(
+            ResGPRetargeter(context.hand, _operator_calibration(context)),
+            ConstraintProjector(context.hand),
+            ConstraintToggles(fingers, initial=constrained),
+        )
+        for frame in context.frames[:100]:
+            pipeline.compute_desired_q(frame)
+        pipeline.reset()
+        n = len(context.frames)
+        total = np.empty(n)
+        stages = np.empty((n, len(STAGES)))
+        residual = np.empty(n)
+        excess = np.zeros(n)
+        statuses: dict[str, int] = {}
+        clock = time.perf_counter
+        reference = ConstraintProjector(context.hand, ConstraintConfig(ftol_rel=1e-12, xtol_rel=0.0, max_evals=5000))
+        previous = None
+        results = []
+        for i, frame in enumerate(context.frames):
+            begin = clock()
+            result = pipeline.compute_desired_q(frame)
+            total[i] = (clock() - begin) * 1e3
+            stages[i] = [getattr(result.timings, stage) for stage in STAGES]
+            residual[i] = result.constraint_residual_m
+            statuses[str(result.status)] = statuses.get(str(result.status), 0) + 1
+            results.append((result, previous))
+            previous = result.q_c
+        if constrained:
+            # q_c against a tight-tolerance solve of the same projection from the same warm start.
+            for i, (result, warm) in enumerate(results):
+                tight = reference.solve(result.q_d, constrained, warm)
+                excess[i] = float(np.sum((result.q_c - result.q_d) ** 2)) - tight.cost
+        context.cache[key] = {"total": total, "stages": stages, "residual": residual, "statuses": statuses, "excess": excess}
+    return context.cache[key]
+
+
+def _pipeline_bench(name: str) -> Callable[[BenchContext], dict[str, Any]]:
+    def bench(context: BenchContext) -> dict[str, Any]:
+        run = _pipeline_run(context, name)
+        return {
+            **latency_stats(run["total"]),
+            "constrained": list(PIPELINE_CASES[name]),
+            "stage_median_ms": {
+                stage.removesuffix("_ms"): float(np.median(run["stages"][:, i])) for i, stage in enumerate(STAGES)
+            },
+            "constraint_residual_max_m": float(np.max(run["residual"])),
+            "constraint_cost_excess_max": float(np.max(run["excess"])),
+            "statuses": run["statuses"],
+        }
+
+    bench.__doc__ = f"Full pipeline per frame (Res-GP + constraint projection), R_c = {PIPELINE_CASES[name] or '{}'}."
+    return bench
+
+
+def _stage_bench(case: str, stage: str) -> Callable[[BenchContext], dict[str, Any]]:
+    def bench(context: BenchContext) -> dict[str, Any]:
+        run = _pipeline_run(context, case)
+        return {**latency_stats(run["stages"][:, STAGES.index(stage)]), "pipeline": case}
+
+    bench.__doc__ = f"The {stage.removesuffix('_ms')} stage of {case}."
+    return bench
+
+
 BENCHMARKS: dict[str, Callable[[BenchContext], dict[str, Any]]] = {
     "hkvm": bench_hkvm,
     "hkvm_slsqp": bench_hkvm_slsqp,
     "gp_inference_4f": bench_gp_inference_4f,
     "resgp": bench_resgp,
     "gp_fit_operator": bench_gp_fit_operator,
+    **{name: _pipeline_bench(name) for name in PIPELINE_CASES},
+    "stage_hkvm": _stage_bench("pipeline_unconstrained", "base_ms"),
+    "stage_residual_gp": _stage_bench("pipeline_unconstrained", "residual_ms"),
+    "stage_toggles": _stage_bench("pipeline_unconstrained", "toggles_ms"),
+    "stage_constraint_unconstrained": _stage_bench("pipeline_unconstrained", "constraint_ms"),
+    "stage_constraint_index": _stage_bench("pipeline_index", "constraint_ms"),
+    "stage_constraint_index_middle": _stage_bench("pipeline_index_middle", "constraint_ms"),
 }
 """Benchmark name -> function. Names are the keys of the JSON ``results``."""
 
@@ -310,3 +399,46 @@ def _short(value: Any) -> str:
 def write_report(report: dict[str, Any], path: str | Path) -> None:
     """Write a report as JSON, atomically."""
     write_text_atomic(path, json.dumps(report, indent=2) + "\n")
+
+
+def plot_pipeline_timing(report: dict[str, Any], path: str | Path) -> Path | None:
+    """The paper's timing figure: median time per stage for each pipeline case, as a stacked bar PNG.
+
+    Returns the path, or None when the report has no pipeline results or matplotlib is missing.
+    """
+    cases = [name for name in PIPELINE_CASES if name in report["results"]]
+    if not cases:
+        return None
+    try:
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
+    except ImportError:
+        return None
+    labels = {"base": "HKVM", "residual": "residual GPs", "constraint": "constraint projection", "toggles": "toggles"}
+    figure = Figure(figsize=(7, 4), dpi=120)
+    FigureCanvasAgg(figure)
+    axes = figure.add_subplot(1, 1, 1)
+    bottom = np.zeros(len(cases))
+    for stage in ("base", "residual", "constraint", "toggles"):
+        values = np.array([report["results"][c]["stage_median_ms"][stage] for c in cases])
+        axes.bar(range(len(cases)), values, bottom=bottom, label=labels[stage])
+        bottom += values
+    for i, case in enumerate(cases):
+        result = report["results"][case]
+        axes.text(
+            i,
+            bottom[i],
+            f"median {result['median_ms']:.2f} ms\np99 {result['p99_ms']:.2f} ms",
+            ha="center",
+            va="bottom",
+            fontsize=8,
+        )
+    axes.set_xticks(range(len(cases)), ["R_c = {}", "R_c = {index}", "R_c = {index, middle}"][: len(cases)])
+    axes.set_ylabel("median time per frame [ms]")
+    axes.set_ylim(0, max(bottom) * 1.35)
+    axes.set_title("Res-GP pipeline per frame (Algorithm 2), by stage")
+    axes.legend(loc="upper left", fontsize=8)
+    figure.tight_layout()
+    target = Path(path)
+    write_atomic(target, lambda file: figure.savefig(file, format="png"))
+    return target
