@@ -239,8 +239,8 @@ def _pipeline_run(context: BenchContext, name: str) -> dict[str, Any]:
         statuses: dict[str, int] = {}
         clock = time.perf_counter
         reference = ConstraintProjector(context.hand, ConstraintConfig(ftol_rel=1e-12, xtol_rel=0.0, max_evals=5000))
-        previous = None
-        results = []
+        previous: NDArray[np.float64] | None = None
+        results: list[tuple[Any, NDArray[np.float64] | None]] = []
         for i, frame in enumerate(context.frames):
             begin = clock()
             result = pipeline.compute_desired_q(frame)
