@@ -211,3 +211,21 @@ def test_recording_sink_round_trip(tmp_path: Path, hand: RobotHand, calibration:
     np.testing.assert_array_equal(loaded.t, [c.time_s for c in memory.commands])
     assert list(loaded.status) == [str(c.status) for c in memory.commands]
     assert [p.name for p in tmp_path.iterdir()] == ["commands.npz"]
+
+
+def test_teleop_from_the_command_line(tmp_path: Path, frames: list[HandFrame], capsys) -> None:
+    from respilot.cli import main
+
+    session = tmp_path / "session.npz"
+    np.savez(session, glove_angles=np.stack([f.glove_angles_rad for f in frames[:120]]), t=[f.timestamp_s for f in frames[:120]])
+    out = tmp_path / "commands.npz"
+    assert main(["teleop", "--recording", str(session), "--out", str(out), "--toggle", "0.3:index", "0.8:index"]) == 0
+    printed = capsys.readouterr().out
+    assert "hkvm: 120 frames" in printed and "2 toggles" in printed
+    recorded = load_command_recording(out)
+    assert recorded.q.shape[1] == 16 and len(recorded.t) >= 3 * 119
+    assert set(recorded.status) == {"converged"}
+    assert main(["teleop", "--recording", str(session), "--out", str(out), "--toggle", "soon:index"]) == 2
+    assert "--toggle takes TIME:FINGER" in capsys.readouterr().err
+    assert main(["teleop", "--recording", str(session), "--out", str(out), "--toggle", "0.3:pinky"]) == 2
+    assert "unknown constrained finger 'pinky'; known: index, middle, ring" in capsys.readouterr().err

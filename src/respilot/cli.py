@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from respilot import __version__
-from respilot.errors import InvalidInputError, RespilotError
+from respilot.errors import InvalidInputError, RespilotError, UnknownNameError
 from respilot.hands.human import HumanHand
 from respilot.progress import Progress
 
@@ -216,6 +216,8 @@ def _cmd_teleop(args: argparse.Namespace) -> int:
                 events.append(ToggleEvent(float(time_text), finger, "scripted"))
             except ValueError:
                 raise InvalidInputError(f"--toggle takes TIME:FINGER (e.g. 1.5:index), got {item!r}") from None
+            if finger not in fingers:
+                raise UnknownNameError("constrained finger", finger, fingers)
         toggles = ScriptedToggles(events)
     pipeline = Pipeline(
         retargeter,
@@ -224,7 +226,7 @@ def _cmd_teleop(args: argparse.Namespace) -> int:
     )
     config = ControllerConfig(control_rate_hz=args.rate, max_joint_speed_rad_s=args.speed_limit)
     sink = RecordingSink(args.out, hand.joint_names)
-    duration = float(recording.t_s[-1] - recording.t_s[0]) + 1.0 / args.rate
+    duration = float(recording.t_s[-1] - recording.t_s[0]) + 2.0 / args.rate  # the last frame gets a tick
     runner = LoopRunner(Controller(pipeline, config), RecordedFrames(frames), sink, toggles=toggles)  # type: ignore[arg-type]
     try:
         stats = runner.run(duration_s=duration, realtime=args.realtime)
@@ -242,6 +244,8 @@ def _cmd_teleop(args: argparse.Namespace) -> int:
     )
     if stats.late_ticks:
         print(f"warning: {stats.late_ticks} control ticks ran late", file=sys.stderr)
+    for error in stats.errors:
+        print(f"warning: frame not processed (command held): {error}", file=sys.stderr)
     print(f"wrote {args.out}")
     return 0
 
