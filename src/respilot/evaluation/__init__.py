@@ -1,0 +1,1 @@
+"""The paper's evaluation: workspace metrics (Algorithm 1) and, later, operators, sweeps and reports."""
