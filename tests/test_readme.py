@@ -16,6 +16,10 @@ def test_quickstart_runs(capsys) -> None:
     result = namespace["result"]
     assert result.q.shape == (16,)  # type: ignore[attr-defined]
     assert "converged" in capsys.readouterr().out
+    assert len(blocks) == 2, "the README's second example (calibration and the pipeline)"
+    exec(compile(blocks[1], str(README), "exec"), namespace)  # continues with the first block's names
+    assert namespace["result"].constrained == frozenset({"index"})  # type: ignore[attr-defined]
+    assert namespace["command"].q.shape == (16,)  # type: ignore[attr-defined]
 
 
 def test_the_two_commands_are_stated() -> None:
