@@ -29,6 +29,7 @@ import struct
 import sys
 import threading
 import time
+from abc import ABC, abstractmethod
 from collections import deque
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
@@ -89,9 +90,12 @@ def _take_due(pending: deque[ToggleEvent], now_s: float) -> list[ToggleEvent]:
     return due
 
 
-class _ContextManager:
+class _ContextManager(ABC):
+    """``with source:`` closes the source on exit."""
+
+    @abstractmethod
     def close(self) -> None:
-        raise NotImplementedError
+        """Release the source."""
 
     def __enter__(self) -> Any:
         return self
