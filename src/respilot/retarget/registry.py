@@ -5,6 +5,8 @@ from __future__ import annotations
 from collections.abc import Callable
 from pathlib import Path
 
+import numpy as np
+
 from respilot.errors import MissingInputError, UnknownNameError
 from respilot.hands.robot import RobotHand
 from respilot.retarget.base import Retargeter
@@ -38,8 +40,18 @@ def _build_gp(hand: RobotHand, preset: str | Path | None, calibration: str | Pat
     return GPRetargeter(hand, _needs_calibration("gp", calibration, hand))
 
 
+def _build_joint(hand: RobotHand, preset: str | Path | None, calibration: str | Path | None) -> Retargeter:
+    from respilot.retarget.joint import JointRetargeter
+    from respilot.retarget.presets import load_preset_dict
+
+    operator = _needs_calibration("joint", calibration, hand)  # the operator's recorded range: their calibration poses
+    angles = np.stack([sample.glove_angles_rad for sample in operator.samples])
+    return JointRetargeter.from_recording(hand, angles, load_preset_dict(preset if preset is not None else "joint"))
+
+
 _BUILDERS: dict[str, Callable[[RobotHand, str | Path | None, str | Path | None], Retargeter]] = {
     "hkvm": _build_hkvm,
+    "joint": _build_joint,
     "gp": _build_gp,
     "resgp": _build_resgp,
 }
