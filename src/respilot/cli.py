@@ -5,6 +5,8 @@
     respilot calibrate (--synthetic | --recording REC.npz) --out CALIBRATION.json
     respilot calibration-sheet --out docs/calibration_poses.png
     respilot teleop --recording SESSION.npz [--calibration FILE] --out COMMANDS.npz [--toggle 1.5:index ...]
+    respilot evaluate workspace [--operators 5] [--out DIR] [--quick]
+    respilot demo [--out build/demo] [--quick]
     respilot hands
 
 Errors from bad input are printed as one line naming what was wrong, with exit status 2.
@@ -22,6 +24,7 @@ import numpy as np
 from respilot import __version__
 from respilot.errors import InvalidInputError, RespilotError, UnknownNameError
 from respilot.hands.human import HumanHand
+from respilot.io.atomic import write_text_atomic
 from respilot.progress import Progress
 
 PROGRESS_MIN_FRAMES = 200
@@ -250,6 +253,88 @@ def _cmd_teleop(args: argparse.Namespace) -> int:
     return 0
 
 
+def _evaluate_workspace(args: argparse.Namespace, hand, profiles, out: Path) -> list:  # type: ignore[no-untyped-def]
+    from respilot.evaluation.report import markdown_tables, write_workspace_report
+    from respilot.evaluation.workspace_eval import METHODS, evaluate_operator
+
+    methods = tuple(args.methods) if getattr(args, "methods", None) else METHODS
+    epochs = 1000 if args.quick else None
+    evaluations = []
+    for profile in profiles:
+        evaluations.append(
+            evaluate_operator(
+                profile, hand, methods=methods, nn_epochs=epochs, progress=lambda t: print(t, file=sys.stderr, flush=True)
+            )
+        )
+    paths = write_workspace_report(evaluations, out)
+    print(markdown_tables(evaluations))
+    for path in paths:
+        print(f"wrote {path}", file=sys.stderr)
+    return evaluations
+
+
+def _cmd_evaluate(args: argparse.Namespace) -> int:
+    from respilot.evaluation.operators import paper_operators
+
+    hand = _load_hand(args)
+    profiles = paper_operators(seed=args.seed)[: args.operators]
+    _evaluate_workspace(args, hand, profiles, args.out)
+    return 0
+
+
+def _cmd_demo(args: argparse.Namespace) -> int:
+    import time as _time
+
+    from respilot.bench.runner import format_report, plot_pipeline_timing, run_benchmarks, write_report
+    from respilot.calibration.file import save_calibration
+    from respilot.calibration.fit import calibrate
+    from respilot.calibration.poses import load_pose_library
+    from respilot.evaluation.operators import paper_operators
+    from respilot.evaluation.report import markdown_tables
+
+    start = _time.perf_counter()
+    hand = _load_hand(args)
+    out: Path = args.out
+    profile = paper_operators()[2]  # the middle-sized operator of the five
+    say = lambda text: print(text, file=sys.stderr, flush=True)  # noqa: E731
+    size = f"{100 * profile.operator.hand_length_m:.1f} cm long, {100 * profile.width_m:.1f} cm wide"
+    say(f"[demo] operator {profile.name}: hand {size}")
+    library = load_pose_library(hand=hand)
+    calibration = calibrate(
+        profile.operator.calibrate(library), hand, library, operator={"name": profile.name}, progress=lambda t: say("[demo] " + t)
+    )
+    save_calibration(calibration, out / "calibration.json")
+    say("[demo] workspace comparison of the eight retargeters on the operator's sweep")
+    evaluations = _evaluate_workspace(args, hand, [profile], out)
+    say("[demo] timing benchmark")
+    report = run_benchmarks(n_frames=args.frames, hand=hand, progress=lambda name: say(f"[demo]   {name}"))
+    write_report(report, out / "bench.json")
+    plot_pipeline_timing(report, out / "bench_pipeline.png")
+    text = [
+        "# respilot demo report",
+        "",
+        f"Operator {profile.name} (synthetic): hand length {100 * profile.operator.hand_length_m:.1f} cm, "
+        f"width {100 * profile.width_m:.1f} cm; calibrated on the {len(library)} poses of {library.id} "
+        f"(`calibration.json`, Res-GP fit {sum(m.fit_seconds for m in calibration.residual.values()):.2f} s).",
+        "",
+        markdown_tables(evaluations),
+        "![workspace](workspace.png)",
+        "",
+        "## Timing (`bench.json`)",
+        "",
+        "```",
+        format_report(report),
+        "```",
+        "",
+        "![pipeline timing](bench_pipeline.png)",
+        "",
+        f"Generated in {_time.perf_counter() - start:.0f} s by `respilot demo`.",
+    ]
+    write_text_atomic(out / "README.md", "\n".join(text) + "\n")
+    print(f"demo report: {out / 'README.md'} ({_time.perf_counter() - start:.0f} s)")
+    return 0
+
+
 def _cmd_hands(args: argparse.Namespace) -> int:
     from respilot.hands.robot import RobotHand, builtin_hands
 
@@ -339,6 +424,26 @@ def build_parser() -> argparse.ArgumentParser:
     teleop.add_argument("--realtime", action="store_true", help="run on the wall clock instead of as fast as possible")
     add_hand_options(teleop)
     teleop.set_defaults(run=_cmd_teleop)
+
+    evaluate = commands.add_parser("evaluate", help="the paper's evaluation")
+    evaluations = evaluate.add_subparsers(dest="evaluation", required=True)
+    workspace = evaluations.add_parser("workspace", help="Tables 1 and 2: workspaces of all eight retargeters per operator")
+    workspace.add_argument("--operators", type=int, default=5, help="how many of the five synthetic operators (default 5)")
+    workspace.add_argument("--out", type=Path, default=Path("build/evaluation"), help="output folder")
+    workspace.add_argument("--methods", nargs="+", help="a subset of joint ik hkvm dexpilot nn gp resnn resgp")
+    workspace.add_argument("--quick", action="store_true", help="train the neural baselines for 1,000 instead of 5,000 epochs")
+    workspace.add_argument("--seed", type=int, default=0, help="operator seed")
+    add_hand_options(workspace)
+    workspace.set_defaults(run=_cmd_evaluate)
+
+    demo = commands.add_parser(
+        "demo", help="the main job: calibrate an operator, compare the retargeters, time them, write a report"
+    )
+    demo.add_argument("--out", type=Path, default=Path("build/demo"), help="report folder")
+    demo.add_argument("--quick", action="store_true", help="train the neural baselines for 1,000 instead of 5,000 epochs")
+    demo.add_argument("--frames", type=int, default=2000, help="benchmark trajectory length")
+    add_hand_options(demo)
+    demo.set_defaults(run=_cmd_demo)
 
     hands = commands.add_parser("hands", help="list the built-in robot hands")
     hands.set_defaults(run=_cmd_hands)

@@ -1,0 +1,120 @@
+"""The workspace comparison of the paper (Tables 1 and 2): every retargeter on every operator's sweep.
+
+Per operator: calibrate on the 24 poses (their own matching), fit the GP-based methods, train the
+neural ones, generate the operator's workspace sweep (separate data), retarget it with each of the
+eight methods and measure the joint and fingertip workspaces (Algorithm 1). The Joint baseline takes
+its human ranges from the sweep itself, as the paper's does from the operator's recording.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from respilot.calibration.fit import calibrate
+from respilot.calibration.model import Calibration
+from respilot.calibration.poses import load_pose_library
+from respilot.evaluation.operators import OperatorProfile
+from respilot.evaluation.sweep import workspace_sweep
+from respilot.evaluation.workspace import fingertip_workspace, joint_workspace
+from respilot.frames import HandFrame
+from respilot.hands.robot import RobotHand
+from respilot.retarget.base import Retargeter
+
+METHODS = ("joint", "ik", "hkvm", "dexpilot", "nn", "gp", "resnn", "resgp")
+LABELS = {
+    "joint": "Joint",
+    "ik": "IK",
+    "hkvm": "HKVM",
+    "dexpilot": "DexPilot",
+    "nn": "NN",
+    "gp": "GP",
+    "resnn": "Res-NN",
+    "resgp": "Res-GP (ours)",
+}
+
+
+def build_method(
+    method: str, hand: RobotHand, calibration: Calibration, sweep_angles: NDArray[np.float64], *, nn_epochs: int | None = None
+) -> Retargeter:
+    """One of the eight retargeters for this operator."""
+    if method == "joint":
+        from respilot.retarget.joint import JointRetargeter
+
+        return JointRetargeter.from_recording(hand, sweep_angles)
+    if method == "ik":
+        from respilot.retarget.ik import IKRetargeter
+
+        return IKRetargeter(hand)
+    if method == "hkvm":
+        from respilot.retarget.hkvm import HKVMRetargeter
+
+        return HKVMRetargeter(hand)
+    if method == "dexpilot":
+        from respilot.retarget.dexpilot import DexPilotRetargeter
+
+        return DexPilotRetargeter(hand)
+    if method in ("nn", "resnn"):
+        from respilot.retarget.neural import NNConfig, NNRetargeter, ResNNRetargeter
+
+        config = NNConfig.from_preset("nn")
+        if nn_epochs is not None:
+            config = dataclasses.replace(config, epochs=nn_epochs, drop_epoch=min(config.drop_epoch, int(0.4 * nn_epochs)))
+        return (NNRetargeter if method == "nn" else ResNNRetargeter)(hand, calibration, config)
+    if method == "gp":
+        from respilot.retarget.learned import GPRetargeter
+
+        return GPRetargeter(hand, calibration)
+    if method == "resgp":
+        from respilot.retarget.residual import ResGPRetargeter
+
+        return ResGPRetargeter(hand, calibration)
+    raise ValueError(f"unknown method {method!r}")
+
+
+def evaluate_operator(
+    profile: OperatorProfile,
+    hand: RobotHand,
+    *,
+    methods: tuple[str, ...] = METHODS,
+    nn_epochs: int | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> dict[str, Any]:
+    """Workspaces of every method on one operator: {method: {"joint_rad4", "fingertip_cm3", ...}}."""
+    say = progress or (lambda text: None)
+    library = load_pose_library(hand=hand)
+    say(f"{profile.name}: calibrating on {len(library)} poses")
+    samples = profile.operator.calibrate(library)
+    calibration = calibrate(samples, hand, library, operator={"name": profile.name})
+    t_s, angles = workspace_sweep(profile)
+    keypoints = profile.operator.hand.keypoints(angles)
+    frames = [HandFrame(float(t), a, k) for t, a, k in zip(t_s, angles, keypoints, strict=True)]
+    results: dict[str, Any] = {}
+    for method in methods:
+        start = time.perf_counter()
+        retargeter = build_method(method, hand, calibration, angles, nn_epochs=nn_epochs)
+        built = time.perf_counter()
+        q = np.stack([retargeter.retarget(frame).q for frame in frames])
+        done = time.perf_counter()
+        joint, tip = joint_workspace(q, hand), fingertip_workspace(q, hand)
+        results[method] = {
+            "joint_rad4": joint.total,
+            "fingertip_cm3": tip.total,
+            "joint_per_finger": joint.per_finger,
+            "fingertip_per_finger": tip.per_finger,
+            "build_s": built - start,
+            "ms_per_frame": 1e3 * (done - built) / len(frames),
+        }
+        say(f"  {LABELS[method]:<14} joint {joint.total:.4f} rad^4  fingertip {tip.total:7.1f} cm^3  ({len(frames)} frames)")
+    return {
+        "operator": profile.name,
+        "frames": len(frames),
+        "hand_length_m": profile.operator.hand_length_m,
+        "hand_width_m": profile.width_m,
+        "results": results,
+    }

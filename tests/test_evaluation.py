@@ -1,0 +1,83 @@
+"""The evaluation: operators, the workspace sweep, the per-operator comparison and the tables."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from respilot.evaluation.operators import hand_width_m, paper_operators
+from respilot.evaluation.report import markdown_tables, summary, table_rows, write_workspace_report
+from respilot.evaluation.sweep import workspace_sweep
+from respilot.evaluation.workspace_eval import evaluate_operator
+from respilot.glove import HUMAN_RANGE_RAD
+from respilot.hands.robot import RobotHand
+
+
+def test_five_operators_of_the_papers_sizes() -> None:
+    profiles = paper_operators()
+    assert len(profiles) == 5 and len({p.name for p in profiles}) == 5
+    heights = [p.operator.hand_length_m for p in profiles]
+    widths = [hand_width_m(p.operator.hand) for p in profiles]
+    assert min(heights) == pytest.approx(0.165) and max(heights) == pytest.approx(0.185)
+    assert 0.180 <= min(widths) <= 0.185 and max(widths) == pytest.approx(0.225, abs=1e-3)
+    assert len({round(p.pace, 3) for p in profiles}) == 5  # individual habits
+    assert all(0.06 <= p.operator.hand_breadth_m <= 0.12 for p in profiles)
+
+
+def test_the_sweep_is_long_deterministic_smooth_and_human() -> None:
+    profile = paper_operators()[1]
+    t, angles = workspace_sweep(profile)
+    _, again = workspace_sweep(profile)
+    np.testing.assert_array_equal(angles, again)
+    assert angles.shape[0] >= 5000 and t.shape == (angles.shape[0],)
+    assert (angles >= HUMAN_RANGE_RAD[:, 0] - 1e-12).all() and (angles <= HUMAN_RANGE_RAD[:, 1] + 1e-12).all()
+    assert np.abs(np.diff(angles, axis=0)).max() < np.deg2rad(8.0)  # 100 Hz, no jumps
+    keypoints = profile.operator.hand.keypoints(angles)
+    for tip in (8, 12, 16):  # the thumb opposes every finger, curled in and nearly straight
+        distance = np.linalg.norm(keypoints[:, 4] - keypoints[:, tip], axis=1)
+        close = np.flatnonzero(distance < 0.02)
+        assert close.size > 0
+        curl = angles[close, tip // 4 * 4 - 4 + 2]  # that finger's PIP flexion during the pinches
+        assert curl.max() - curl.min() > np.deg2rad(30.0)
+    other = workspace_sweep(paper_operators()[3])[1]
+    assert other.shape != angles.shape or not np.array_equal(other, angles)
+
+
+def fake_evaluation(name: str, values: dict[str, tuple[float, float]]) -> dict:
+    return {"operator": name, "results": {m: {"joint_rad4": j, "fingertip_cm3": f} for m, (j, f) in values.items()}}
+
+
+def test_tables_and_summary_by_hand(tmp_path: Path) -> None:
+    evaluations = [
+        fake_evaluation("a", {"joint": (0.10, 900.0), "hkvm": (0.20, 1000.0), "resgp": (0.24, 1400.0)}),
+        fake_evaluation("b", {"joint": (0.30, 800.0), "hkvm": (0.20, 1100.0), "resgp": (0.22, 1500.0)}),
+    ]
+    rows = table_rows(evaluations)
+    mean = {r["method"]: r for r in rows if r["operator"] == "mean"}
+    assert mean["resgp"]["joint_rad4"] == pytest.approx(0.23) and mean["hkvm"]["fingertip_cm3"] == pytest.approx(1050.0)
+    info = summary(evaluations)
+    assert info["per_operator"]["mean"]["joint_rad4"]["resgp_over_hkvm"] == pytest.approx(0.23 / 0.20)
+    assert info["per_operator"]["b"]["joint_rad4"]["best_other"] == "joint"
+    assert not info["resgp_highest_everywhere"]  # operator b's Joint workspace is larger
+    text = markdown_tables(evaluations)
+    assert "| Res-GP (ours) | 0.2300 | 1450.0 |" in text and "b: Joint exceeds Res-GP on joint_rad4" in text
+    paths = write_workspace_report(evaluations, tmp_path)
+    with (tmp_path / "workspace.csv").open() as file:
+        reader = list(csv.DictReader(file))
+    assert list(reader[0]) == ["operator", "method", "joint_rad4", "fingertip_cm3"]
+    assert {r["operator"] for r in reader} == {"a", "b", "mean"}
+    assert all(p.exists() for p in paths)
+
+
+def test_one_operator_end_to_end() -> None:
+    hand = RobotHand.load("allegro_right")
+    evaluation = evaluate_operator(paper_operators()[0], hand, methods=("joint", "hkvm", "resgp"))
+    results = evaluation["results"]
+    assert evaluation["frames"] >= 5000
+    for method in ("joint", "hkvm", "resgp"):
+        assert results[method]["joint_rad4"] > 0 and results[method]["fingertip_cm3"] > 0
+    # Res-GP reaches more of the robot's fingertip space than its base retargeter on this operator
+    assert results["resgp"]["fingertip_cm3"] > results["hkvm"]["fingertip_cm3"]
