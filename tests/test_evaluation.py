@@ -81,3 +81,19 @@ def test_one_operator_end_to_end() -> None:
         assert results[method]["joint_rad4"] > 0 and results[method]["fingertip_cm3"] > 0
     # Res-GP reaches more of the robot's fingertip space than its base retargeter on this operator
     assert results["resgp"]["fingertip_cm3"] > results["hkvm"]["fingertip_cm3"]
+
+
+def test_qualitative_figure(tmp_path: Path) -> None:
+    pytest.importorskip("matplotlib")
+    from matplotlib.image import imread
+
+    from respilot.evaluation.qualitative import qualitative_poses, render_qualitative
+
+    profile = paper_operators()[2]
+    labels = [label for label, _ in qualitative_poses(profile)]
+    assert labels == ["pinch near the palm", "pinch far from the palm", "thumb at the palm base", "fist"]
+    near = profile.operator.hand.keypoints(qualitative_poses(profile)[0][1])
+    assert np.linalg.norm(near[4] - near[8]) < 0.015  # it is a pinch
+    path = render_qualitative(tmp_path / "q.png", profile=profile, methods=("hkvm", "resgp"))
+    pixels = imread(path)
+    assert pixels.shape[1] > pixels.shape[0] * 0.5 and pixels[..., :3].std() > 0.05

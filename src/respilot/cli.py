@@ -282,6 +282,17 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_qualitative(args: argparse.Namespace) -> int:
+    from respilot.evaluation.qualitative import render_qualitative
+    from respilot.evaluation.workspace_eval import METHODS
+
+    hand = _load_hand(args)
+    methods = tuple(args.methods) if args.methods else METHODS
+    path = render_qualitative(args.out, hand=hand, methods=methods, nn_epochs=1000 if args.quick else None)
+    print(f"wrote {path}")
+    return 0
+
+
 def _cmd_demo(args: argparse.Namespace) -> int:
     import time as _time
 
@@ -306,6 +317,17 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     save_calibration(calibration, out / "calibration.json")
     say("[demo] workspace comparison of the eight retargeters on the operator's sweep")
     evaluations = _evaluate_workspace(args, hand, [profile], out)
+    from respilot.evaluation.qualitative import render_qualitative
+
+    say("[demo] qualitative figure")
+    methods = tuple(args.methods) if getattr(args, "methods", None) else None
+    render_qualitative(
+        out / "qualitative.png",
+        profile=profile,
+        hand=hand,
+        nn_epochs=1000 if args.quick else None,
+        **({"methods": methods} if methods else {}),
+    )
     say("[demo] timing benchmark")
     report = run_benchmarks(n_frames=args.frames, hand=hand, progress=lambda name: say(f"[demo]   {name}"))
     write_report(report, out / "bench.json")
@@ -319,6 +341,8 @@ def _cmd_demo(args: argparse.Namespace) -> int:
         "",
         markdown_tables(evaluations),
         "![workspace](workspace.png)",
+        "",
+        "![qualitative comparison](qualitative.png)",
         "",
         "## Timing (`bench.json`)",
         "",
@@ -442,6 +466,7 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--out", type=Path, default=Path("build/demo"), help="report folder")
     demo.add_argument("--quick", action="store_true", help="train the neural baselines for 1,000 instead of 5,000 epochs")
     demo.add_argument("--frames", type=int, default=2000, help="benchmark trajectory length")
+    demo.add_argument("--methods", nargs="+", help="compare only these methods (default: all eight)")
     add_hand_options(demo)
     demo.set_defaults(run=_cmd_demo)
 

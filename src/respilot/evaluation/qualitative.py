@@ -1,0 +1,117 @@
+"""The qualitative comparison figure: what each retargeter makes of a few telling human poses.
+
+Rows: a thumb-index pinch near the palm, the same pinch far from the palm, the thumb down at the base
+of the palm, a fist; columns: the operator's hand, then the robot configuration from each of the eight
+retargeters (as the paper's qualitative figure). Each pose is retargeted from a cold start, so no
+method profits from having tracked its way there. Drawings reuse the contact sheet's renderer.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from respilot.calibration.fit import calibrate
+from respilot.calibration.poses import CalibrationPose, load_pose_library
+from respilot.calibration.sheet import (
+    VIEW_AZIMUTH_DEG,
+    VIEW_ELEVATION_DEG,
+    _Camera,
+    _draw_hand,
+    _frames,
+    _human_drawing,
+    _robot_drawing,
+)
+from respilot.errors import ConfigError
+from respilot.evaluation.operators import OperatorProfile, paper_operators
+from respilot.evaluation.sweep import _opposition, _relaxed, workspace_sweep
+from respilot.evaluation.workspace_eval import LABELS, METHODS, build_method
+from respilot.frames import HandFrame
+from respilot.glove import GLOVE_CHANNELS, HUMAN_RANGE_RAD
+from respilot.hands.robot import RobotHand
+from respilot.io.atomic import write_atomic
+
+FINGERS = ("thumb", "index", "middle", "ring")
+
+
+def qualitative_poses(profile: OperatorProfile) -> list[tuple[str, NDArray[np.float64]]]:
+    """(label, glove angles) of the figure's human poses on this operator's hand."""
+    near = _opposition(profile, "index", 0.6, 0.75)
+    far = _opposition(profile, "index", 0.95, 0.15)
+    base = np.zeros(len(GLOVE_CHANNELS))
+    base[0:4] = [
+        HUMAN_RANGE_RAD[0, 0],
+        HUMAN_RANGE_RAD[1, 1],
+        HUMAN_RANGE_RAD[2, 1],
+        HUMAN_RANGE_RAD[3, 1],
+    ]  # thumb to the palm base
+    fist = _relaxed()
+    for finger in ("index", "middle", "ring", "pinky"):
+        s = GLOVE_CHANNELS.index(f"{finger}_mcp_flex")
+        fist[s : s + 3] = [HUMAN_RANGE_RAD[s, 1], HUMAN_RANGE_RAD[s + 1, 1], 0.65 * HUMAN_RANGE_RAD[s + 1, 1]]
+    fist[0:4] = [-0.1, HUMAN_RANGE_RAD[1, 1], 0.7 * HUMAN_RANGE_RAD[2, 1], 0.6 * HUMAN_RANGE_RAD[3, 1]]
+    return [("pinch near the palm", near), ("pinch far from the palm", far), ("thumb at the palm base", base), ("fist", fist)]
+
+
+def render_qualitative(
+    path: str | Path,
+    *,
+    profile: OperatorProfile | None = None,
+    hand: RobotHand | None = None,
+    methods: tuple[str, ...] = METHODS,
+    nn_epochs: int | None = None,
+) -> Path:
+    """Draw the grid into a PNG at ``path`` and return the path."""
+    try:
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
+    except ImportError:
+        raise ConfigError("the qualitative figure needs matplotlib: pip install 'respilot[viz]'") from None
+    hand = hand if hand is not None else RobotHand.load("allegro_right")
+    profile = profile if profile is not None else paper_operators()[2]
+    library = load_pose_library(hand=hand)
+    calibration = calibrate(profile.operator.calibrate(library), hand, library, operator={"name": profile.name})
+    sweep = workspace_sweep(profile)[1]
+    poses = qualitative_poses(profile)
+    retargeters = {m: build_method(m, hand, calibration, sweep, nn_epochs=nn_epochs) for m in methods}
+    cells: list[list[CalibrationPose]] = []
+    for label, angles in poses:
+        frame = HandFrame(0.0, angles, profile.operator.hand.keypoints(angles))
+        row = [CalibrationPose(label, "", FINGERS, "", hand.clip(np.zeros(hand.n_joints)), angles)]
+        for method, retargeter in retargeters.items():
+            retargeter.reset()
+            row.append(CalibrationPose(LABELS[method], "", FINGERS, "", retargeter.retarget(frame).q, angles))
+        cells.append(row)
+
+    camera = _Camera.looking(VIEW_ELEVATION_DEG, VIEW_AZIMUTH_DEG)
+    human_drawings = [_human_drawing(profile.operator.hand, row[0]) for row in cells]
+    robot_drawings = [_robot_drawing(hand, pose) for row in cells for pose in row[1:]]
+    cell_in = 1.9
+    frames = _frames(camera, (robot_drawings,), cell_in, cell_in * 0.85)
+    human_frames = _frames(camera, (human_drawings,), cell_in, cell_in * 0.85)
+    columns = 1 + len(methods)
+    figure = Figure(figsize=(cell_in * columns, cell_in * len(cells) + 0.6), dpi=110, facecolor="white")
+    FigureCanvasAgg(figure)
+    height = cell_in * len(cells) + 0.6
+    for r, row in enumerate(cells):
+        bottom = 1.0 - (0.6 + cell_in * (r + 1)) / height
+        for c, pose in enumerate(row):
+            ax = figure.add_axes((c / columns, bottom, 1.0 / columns, 0.85 * cell_in / height))
+            if c == 0:
+                _draw_hand(ax, human_drawings[r], camera, human_frames[0][1])
+                ax.set_title(f"operator: {pose.id}", fontsize=8)
+            else:
+                _draw_hand(ax, robot_drawings[r * len(methods) + c - 1], camera, frames[0][1])
+                ax.set_title(pose.id, fontsize=9)
+    figure.text(
+        0.5,
+        1.0 - 0.3 / height,
+        f"Qualitative comparison ({profile.name}; each pose retargeted from a cold start)",
+        ha="center",
+        fontsize=13,
+    )
+    target = Path(path)
+    write_atomic(target, lambda file: figure.savefig(file, format="png", facecolor="white"))
+    return target
