@@ -40,6 +40,12 @@ def _build_gp(hand: RobotHand, preset: str | Path | None, calibration: str | Pat
     return GPRetargeter(hand, _needs_calibration("gp", calibration, hand))
 
 
+def _build_ik(hand: RobotHand, preset: str | Path | None, calibration: str | Path | None) -> Retargeter:
+    from respilot.retarget.ik import IKConfig, IKRetargeter
+
+    return IKRetargeter(hand, IKConfig.from_preset("ik") if preset is None else IKConfig.from_yaml(preset))
+
+
 def _build_joint(hand: RobotHand, preset: str | Path | None, calibration: str | Path | None) -> Retargeter:
     from respilot.retarget.joint import JointRetargeter
     from respilot.retarget.presets import load_preset_dict
@@ -52,6 +58,7 @@ def _build_joint(hand: RobotHand, preset: str | Path | None, calibration: str | 
 _BUILDERS: dict[str, Callable[[RobotHand, str | Path | None, str | Path | None], Retargeter]] = {
     "hkvm": _build_hkvm,
     "joint": _build_joint,
+    "ik": _build_ik,
     "gp": _build_gp,
     "resgp": _build_resgp,
 }
