@@ -191,7 +191,9 @@ def test_presets(tmp_path: Path) -> None:
 
 def test_registry(allegro: RobotHand) -> None:
     assert isinstance(build_retargeter("hkvm", allegro), HKVMRetargeter)
-    with pytest.raises(UnknownNameError, match="unknown retargeting method 'nonsense'; known: hkvm, joint, ik, gp, resgp"):
+    with pytest.raises(
+        UnknownNameError, match="unknown retargeting method 'nonsense'; known: hkvm, joint, ik, dexpilot, gp, resgp"
+    ):
         build_retargeter("nonsense", allegro)
 
 

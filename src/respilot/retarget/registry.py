@@ -46,6 +46,14 @@ def _build_ik(hand: RobotHand, preset: str | Path | None, calibration: str | Pat
     return IKRetargeter(hand, IKConfig.from_preset("ik") if preset is None else IKConfig.from_yaml(preset))
 
 
+def _build_dexpilot(hand: RobotHand, preset: str | Path | None, calibration: str | Path | None) -> Retargeter:
+    from respilot.retarget.dexpilot import DexPilotConfig, DexPilotRetargeter
+
+    return DexPilotRetargeter(
+        hand, DexPilotConfig.from_preset("dexpilot") if preset is None else DexPilotConfig.from_yaml(preset)
+    )
+
+
 def _build_joint(hand: RobotHand, preset: str | Path | None, calibration: str | Path | None) -> Retargeter:
     from respilot.retarget.joint import JointRetargeter
     from respilot.retarget.presets import load_preset_dict
@@ -59,6 +67,7 @@ _BUILDERS: dict[str, Callable[[RobotHand, str | Path | None, str | Path | None],
     "hkvm": _build_hkvm,
     "joint": _build_joint,
     "ik": _build_ik,
+    "dexpilot": _build_dexpilot,
     "gp": _build_gp,
     "resgp": _build_resgp,
 }
