@@ -192,7 +192,7 @@ def test_presets(tmp_path: Path) -> None:
 def test_registry(allegro: RobotHand) -> None:
     assert isinstance(build_retargeter("hkvm", allegro), HKVMRetargeter)
     with pytest.raises(
-        UnknownNameError, match="unknown retargeting method 'nonsense'; known: hkvm, joint, ik, dexpilot, gp, resgp"
+        UnknownNameError, match="unknown retargeting method 'nonsense'; known: hkvm, joint, ik, dexpilot, nn, gp, resnn, resgp"
     ):
         build_retargeter("nonsense", allegro)
 

@@ -253,7 +253,7 @@ def _cmd_teleop(args: argparse.Namespace) -> int:
     return 0
 
 
-def _evaluate_workspace(args: argparse.Namespace, hand, profiles, out: Path) -> list:  # type: ignore[no-untyped-def]
+def _evaluate_workspace(args: argparse.Namespace, hand, profiles, out: Path, keep=None) -> list:  # type: ignore[no-untyped-def]
     from respilot.evaluation.report import markdown_tables, write_workspace_report
     from respilot.evaluation.workspace_eval import METHODS, evaluate_operator
 
@@ -298,7 +298,6 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
     from respilot.bench.runner import format_report, plot_pipeline_timing, run_benchmarks, write_report
     from respilot.calibration.file import save_calibration
-    from respilot.calibration.fit import calibrate
     from respilot.calibration.poses import load_pose_library
     from respilot.evaluation.operators import paper_operators
     from respilot.evaluation.report import markdown_tables
@@ -311,23 +310,15 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     size = f"{100 * profile.operator.hand_length_m:.1f} cm long, {100 * profile.width_m:.1f} cm wide"
     say(f"[demo] operator {profile.name}: hand {size}")
     library = load_pose_library(hand=hand)
-    calibration = calibrate(
-        profile.operator.calibrate(library), hand, library, operator={"name": profile.name}, progress=lambda t: say("[demo] " + t)
-    )
+    say("[demo] calibration, then the workspace comparison of the retargeters on the operator's sweep")
+    kept: dict = {}
+    evaluations = _evaluate_workspace(args, hand, [profile], out, keep=kept)
+    calibration = kept["calibration"]
     save_calibration(calibration, out / "calibration.json")
-    say("[demo] workspace comparison of the eight retargeters on the operator's sweep")
-    evaluations = _evaluate_workspace(args, hand, [profile], out)
     from respilot.evaluation.qualitative import render_qualitative
 
     say("[demo] qualitative figure")
-    methods = tuple(args.methods) if getattr(args, "methods", None) else None
-    render_qualitative(
-        out / "qualitative.png",
-        profile=profile,
-        hand=hand,
-        nn_epochs=1000 if args.quick else None,
-        **({"methods": methods} if methods else {}),
-    )
+    render_qualitative(out / "qualitative.png", profile=profile, hand=hand, retargeters=kept["retargeters"])
     say("[demo] timing benchmark")
     report = run_benchmarks(n_frames=args.frames, hand=hand, progress=lambda name: say(f"[demo]   {name}"))
     write_report(report, out / "bench.json")

@@ -32,6 +32,7 @@ from respilot.frames import HandFrame
 from respilot.glove import GLOVE_CHANNELS, HUMAN_RANGE_RAD
 from respilot.hands.robot import RobotHand
 from respilot.io.atomic import write_atomic
+from respilot.retarget.base import Retargeter
 
 FINGERS = ("thumb", "index", "middle", "ring")
 
@@ -62,8 +63,10 @@ def render_qualitative(
     hand: RobotHand | None = None,
     methods: tuple[str, ...] = METHODS,
     nn_epochs: int | None = None,
+    retargeters: dict[str, Retargeter] | None = None,
 ) -> Path:
-    """Draw the grid into a PNG at ``path`` and return the path."""
+    """Draw the grid into a PNG at ``path`` and return the path (``retargeters``: already built ones for
+    this operator, e.g. from the workspace evaluation, so nothing is calibrated or trained twice)."""
     try:
         from matplotlib.backends.backend_agg import FigureCanvasAgg
         from matplotlib.figure import Figure
@@ -71,11 +74,13 @@ def render_qualitative(
         raise ConfigError("the qualitative figure needs matplotlib: pip install 'respilot[viz]'") from None
     hand = hand if hand is not None else RobotHand.load("allegro_right")
     profile = profile if profile is not None else paper_operators()[2]
-    library = load_pose_library(hand=hand)
-    calibration = calibrate(profile.operator.calibrate(library), hand, library, operator={"name": profile.name})
-    sweep = workspace_sweep(profile)[1]
+    if retargeters is None:
+        library = load_pose_library(hand=hand)
+        calibration = calibrate(profile.operator.calibrate(library), hand, library, operator={"name": profile.name})
+        sweep = workspace_sweep(profile)[1]
+        retargeters = {m: build_method(m, hand, calibration, sweep, nn_epochs=nn_epochs) for m in methods}
+    methods = tuple(retargeters)
     poses = qualitative_poses(profile)
-    retargeters = {m: build_method(m, hand, calibration, sweep, nn_epochs=nn_epochs) for m in methods}
     cells: list[list[CalibrationPose]] = []
     for label, angles in poses:
         frame = HandFrame(0.0, angles, profile.operator.hand.keypoints(angles))

@@ -84,8 +84,13 @@ def evaluate_operator(
     methods: tuple[str, ...] = METHODS,
     nn_epochs: int | None = None,
     progress: Callable[[str], None] | None = None,
+    keep: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """Workspaces of every method on one operator: {method: {"joint_rad4", "fingertip_cm3", ...}}."""
+    """Workspaces of every method on one operator: {method: {"joint_rad4", "fingertip_cm3", ...}}.
+
+    ``keep``, if given, receives the calibration, the sweep and the built retargeters (for the
+    qualitative figure, so that nothing is trained twice).
+    """
     say = progress or (lambda text: None)
     library = load_pose_library(hand=hand)
     say(f"{profile.name}: calibrating on {len(library)} poses")
@@ -95,10 +100,14 @@ def evaluate_operator(
     keypoints = profile.operator.hand.keypoints(angles)
     frames = [HandFrame(float(t), a, k) for t, a, k in zip(t_s, angles, keypoints, strict=True)]
     results: dict[str, Any] = {}
+    if keep is not None:
+        keep.update(calibration=calibration, sweep=angles)
     for method in methods:
         start = time.perf_counter()
         retargeter = build_method(method, hand, calibration, angles, nn_epochs=nn_epochs)
         built = time.perf_counter()
+        if keep is not None:
+            keep.setdefault("retargeters", {})[method] = retargeter
         q = np.stack([retargeter.retarget(frame).q for frame in frames])
         done = time.perf_counter()
         joint, tip = joint_workspace(q, hand), fingertip_workspace(q, hand)

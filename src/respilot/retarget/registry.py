@@ -54,6 +54,17 @@ def _build_dexpilot(hand: RobotHand, preset: str | Path | None, calibration: str
     )
 
 
+def _build_neural(method: str) -> Callable[[RobotHand, str | Path | None, str | Path | None], Retargeter]:
+    def build(hand: RobotHand, preset: str | Path | None, calibration: str | Path | None) -> Retargeter:
+        from respilot.retarget.neural import NNConfig, NNRetargeter, ResNNRetargeter
+
+        config = NNConfig.from_preset("nn") if preset is None else NNConfig.from_yaml(preset)
+        cls = NNRetargeter if method == "nn" else ResNNRetargeter
+        return cls(hand, _needs_calibration(method, calibration, hand), config)  # trains the networks (seeded)
+
+    return build
+
+
 def _build_joint(hand: RobotHand, preset: str | Path | None, calibration: str | Path | None) -> Retargeter:
     from respilot.retarget.joint import JointRetargeter
     from respilot.retarget.presets import load_preset_dict
@@ -68,7 +79,9 @@ _BUILDERS: dict[str, Callable[[RobotHand, str | Path | None, str | Path | None],
     "joint": _build_joint,
     "ik": _build_ik,
     "dexpilot": _build_dexpilot,
+    "nn": _build_neural("nn"),
     "gp": _build_gp,
+    "resnn": _build_neural("resnn"),
     "resgp": _build_resgp,
 }
 
