@@ -6,7 +6,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.respilot-installed
 
-.PHONY: demo test lint bench clean
+.PHONY: demo test lint bench evaluate clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -15,6 +15,9 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 demo: $(STAMP)
+	$(BIN)/respilot demo --out build/demo
+
+bench: $(STAMP)
 	$(BIN)/respilot bench --json build/bench.json
 
 test: $(STAMP)
@@ -25,7 +28,9 @@ lint: $(STAMP)
 	$(BIN)/ruff format --check .
 	$(BIN)/mypy
 
-bench: demo
+evaluate: $(STAMP)
+	$(BIN)/respilot evaluate workspace --out build/evaluation
+	$(BIN)/respilot evaluate qualitative --out build/evaluation/qualitative.png
 
 clean:
 	rm -rf $(VENV) build .pytest_cache .mypy_cache .ruff_cache

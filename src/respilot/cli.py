@@ -263,7 +263,12 @@ def _evaluate_workspace(args: argparse.Namespace, hand, profiles, out: Path, kee
     for profile in profiles:
         evaluations.append(
             evaluate_operator(
-                profile, hand, methods=methods, nn_epochs=epochs, progress=lambda t: print(t, file=sys.stderr, flush=True)
+                profile,
+                hand,
+                methods=methods,
+                nn_epochs=epochs,
+                progress=lambda t: print(t, file=sys.stderr, flush=True),
+                keep=keep,
             )
         )
     paths = write_workspace_report(evaluations, out)
