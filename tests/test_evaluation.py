@@ -97,3 +97,24 @@ def test_qualitative_figure(tmp_path: Path) -> None:
     path = render_qualitative(tmp_path / "q.png", profile=profile, methods=("hkvm", "resgp"))
     pixels = imread(path)
     assert pixels.shape[1] > pixels.shape[0] * 0.5 and pixels[..., :3].std() > 0.05
+
+
+def test_demo_writes_a_report(tmp_path: Path, capsys) -> None:
+    from respilot.cli import main
+
+    out = tmp_path / "demo"
+    assert main(["demo", "--out", str(out), "--methods", "hkvm", "resgp", "--frames", "120"]) == 0
+    for name in (
+        "README.md",
+        "workspace.md",
+        "workspace.csv",
+        "workspace.png",
+        "qualitative.png",
+        "bench.json",
+        "bench_pipeline.png",
+        "calibration.json",
+    ):
+        assert (out / name).exists(), name
+    report = (out / "README.md").read_text()
+    assert "Table 2" in report and "Res-GP / HKVM" in report and "pipeline_index" in report
+    assert "demo report" in capsys.readouterr().out
