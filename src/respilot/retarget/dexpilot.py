@@ -34,8 +34,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field, fields, replace
-from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -47,7 +46,7 @@ from respilot.hands.robot import RobotHand
 from respilot.optim import BoxNewton, SlsqpSolver, SolveReport
 from respilot.retarget.base import Retargeter, RetargetResult, Status
 from respilot.retarget.hkvm import SOLVERS, NewtonOptions, SlsqpOptions
-from respilot.retarget.presets import check_keys, load_preset_dict
+from respilot.retarget.presets import PresetConfig, check_keys, preset_body
 from respilot.retarget.vectors import DEXPILOT_VECTORS, KeypointVectors
 
 __all__ = [
@@ -63,7 +62,7 @@ _DEGENERATE_M = 1e-9  # an operator vector shorter than this has no usable direc
 
 # --------------------------------------------------------------------------------------------- config
 @dataclass(frozen=True)
-class DexPilotConfig:
+class DexPilotConfig(PresetConfig):
     """DexPilot settings; :meth:`from_preset` / :meth:`from_yaml` read them from a YAML preset.
 
     Attributes:
@@ -87,6 +86,8 @@ class DexPilotConfig:
         solver, time_budget_ms, newton, slsqp, cold_start_both_solvers: as in HKVM.
         human_hand_length_m, human_hand_breadth_m: the human model for frames with only glove angles.
     """
+
+    PRESET: ClassVar[str] = "dexpilot"
 
     beta: float = 1.6
     gamma: float = 0.0025
@@ -138,22 +139,8 @@ class DexPilotConfig:
             raise ConfigError(f"DexPilot time_budget_ms must be positive or null, got {self.time_budget_ms}")
 
     @classmethod
-    def from_preset(cls, name: str = "dexpilot") -> DexPilotConfig:
-        """A preset shipped with respilot (``dexpilot``: the paper's heuristics, HKVM's beta and gamma)."""
-        return cls.from_dict(load_preset_dict(name), source=f"preset {name!r}")
-
-    @classmethod
-    def from_yaml(cls, path: str | Path) -> DexPilotConfig:
-        """A preset file of your own (same keys as the shipped ``dexpilot.yaml``)."""
-        return cls.from_dict(load_preset_dict(path), source=str(path))
-
-    @classmethod
     def from_dict(cls, raw: dict[str, Any], *, source: str = "<dict>") -> DexPilotConfig:
-        raw = dict(raw)
-        method = raw.pop("method", "dexpilot")
-        if method != "dexpilot":
-            raise ConfigError(f"{source}: this preset is for method {method!r}, not 'dexpilot'")
-        raw.pop("hand", None)
+        raw = preset_body(raw, ("dexpilot",), source)
         floats = ("beta", "gamma", "wrist_weight", "project_on_m", "project_off_m", "eta1_m", "eta2_m", "s1_weight", "s2_weight")
         optional_floats = ("s2_max_human_m", "filter_alpha", "time_budget_ms")
         allowed = {f.name for f in fields(cls)} - {"human_hand_length_m", "human_hand_breadth_m"} | {"human_hand"}

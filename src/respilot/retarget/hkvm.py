@@ -14,8 +14,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field, fields, replace
-from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -27,7 +26,7 @@ from respilot.hands.robot import RobotHand
 from respilot.optim import BoxNewton, SlsqpSolver, SolveReport
 from respilot.retarget.base import Retargeter, RetargetResult, Status
 from respilot.retarget.hkvm_objective import HKVMObjective
-from respilot.retarget.presets import check_keys, load_preset_dict
+from respilot.retarget.presets import PresetConfig, check_keys, preset_body
 from respilot.retarget.vectors import DEXPILOT_VECTORS, KeypointVectors
 
 SOLVERS = ("newton", "slsqp")
@@ -52,7 +51,7 @@ class SlsqpOptions:
 
 
 @dataclass(frozen=True)
-class HKVMConfig:
+class HKVMConfig(PresetConfig):
     """HKVM settings; :meth:`from_preset` / :meth:`from_yaml` read them from a YAML preset.
 
     Attributes:
@@ -68,6 +67,8 @@ class HKVMConfig:
             (e.g. mirrored abductions) and the first frame picks the basin later frames track; the two
             solvers' different paths often end in different basins, so this costs one extra solve once.
     """
+
+    PRESET: ClassVar[str] = "hkvm"
 
     beta: float = 1.6
     gamma: float = 0.0025
@@ -91,22 +92,8 @@ class HKVMConfig:
             raise ConfigError(f"HKVM time_budget_ms must be positive or null, got {self.time_budget_ms}")
 
     @classmethod
-    def from_preset(cls, name: str = "hkvm") -> HKVMConfig:
-        """A preset shipped with respilot (``hkvm``: the paper's settings)."""
-        return cls.from_dict(load_preset_dict(name), source=f"preset {name!r}")
-
-    @classmethod
-    def from_yaml(cls, path: str | Path) -> HKVMConfig:
-        """A preset file of your own (same keys as the shipped ``hkvm.yaml``)."""
-        return cls.from_dict(load_preset_dict(path), source=str(path))
-
-    @classmethod
     def from_dict(cls, raw: dict[str, Any], *, source: str = "<dict>") -> HKVMConfig:
-        raw = dict(raw)
-        method = raw.pop("method", "hkvm")
-        if method != "hkvm":
-            raise ConfigError(f"{source}: this preset is for method {method!r}, not 'hkvm'")
-        raw.pop("hand", None)
+        raw = preset_body(raw, ("hkvm",), source)
         check_keys(raw, {f.name for f in fields(cls)} - {"human_hand_length_m", "human_hand_breadth_m"} | {"human_hand"}, source)
         kwargs: dict[str, Any] = {}
         try:

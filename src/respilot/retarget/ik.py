@@ -32,8 +32,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field, fields, replace
-from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -44,7 +43,7 @@ from respilot.hands.human import HumanHand
 from respilot.hands.robot import RobotHand
 from respilot.optim import BoxNewton, SolveReport
 from respilot.retarget.base import Retargeter, RetargetResult, Status
-from respilot.retarget.presets import check_keys, load_preset_dict
+from respilot.retarget.presets import PresetConfig, check_keys, preset_body
 
 __all__ = ["IKConfig", "IKNewtonOptions", "IKObjective", "IKRetargeter"]
 
@@ -67,7 +66,7 @@ class IKNewtonOptions:
 
 
 @dataclass(frozen=True)
-class IKConfig:
+class IKConfig(PresetConfig):
     """IK baseline settings; :meth:`from_preset` / :meth:`from_yaml` read them from a YAML preset.
 
     Attributes:
@@ -86,6 +85,8 @@ class IKConfig:
             human wrist (the Allegro's virtual wrist, 0.095 m below the palm origin), so the two palms
             are aligned wrist to wrist; (0, 0, 0) puts the human wrist at the palm frame's origin.
     """
+
+    PRESET: ClassVar[str] = "ik"
 
     regularization: float = 1e-4
     regularize_toward: str = "previous"
@@ -109,22 +110,8 @@ class IKConfig:
             raise ConfigError(f"IK newton max_evals must be >= 1, got {self.newton.max_evals}")
 
     @classmethod
-    def from_preset(cls, name: str = "ik") -> IKConfig:
-        """A preset shipped with respilot (``ik``: the paper's baseline)."""
-        return cls.from_dict(load_preset_dict(name), source=f"preset {name!r}")
-
-    @classmethod
-    def from_yaml(cls, path: str | Path) -> IKConfig:
-        """A preset file of your own (same keys as the shipped ``ik.yaml``)."""
-        return cls.from_dict(load_preset_dict(path), source=str(path))
-
-    @classmethod
     def from_dict(cls, raw: dict[str, Any], *, source: str = "<dict>") -> IKConfig:
-        raw = dict(raw)
-        method = raw.pop("method", "ik")
-        if method != "ik":
-            raise ConfigError(f"{source}: this preset is for method {method!r}, not 'ik'")
-        raw.pop("hand", None)
+        raw = preset_body(raw, ("ik",), source)
         allowed = {"regularization", "regularize_toward", "time_budget_ms", "newton", "separate_solves"}
         check_keys(raw, allowed | {"human_hand", "human_origin_m"}, source)
         kwargs: dict[str, Any] = {}

@@ -22,7 +22,6 @@ from __future__ import annotations
 import time
 import zlib
 from dataclasses import dataclass, fields, replace
-from pathlib import Path
 from types import ModuleType
 from typing import Any, ClassVar
 
@@ -38,7 +37,7 @@ from respilot.gp.representation import angles_from_rows, rows_from_angles
 from respilot.hands.robot import RobotHand
 from respilot.retarget.base import Retargeter, RetargetResult, Status, glove_angles_of
 from respilot.retarget.hkvm import HKVMConfig, HKVMRetargeter
-from respilot.retarget.presets import check_keys, load_preset_dict
+from respilot.retarget.presets import PresetConfig, check_keys, preset_body
 
 __all__ = [
     "FingerNetwork",
@@ -64,7 +63,7 @@ def _torch() -> ModuleType:
 
 
 @dataclass(frozen=True)
-class NNConfig:
+class NNConfig(PresetConfig):
     """Network and training settings of the NN / Res-NN baselines (shipped preset ``nn``: the paper's).
 
     Attributes:
@@ -77,6 +76,8 @@ class NNConfig:
         weight_decay: AdamW's decoupled weight decay (the paper does not say; torch's default 0.01).
         seed: seeds each finger's initialisation (see :func:`finger_seed`).
     """
+
+    PRESET: ClassVar[str] = "nn"
 
     epochs: int = 5000
     lr: float = 1e-3
@@ -104,21 +105,8 @@ class NNConfig:
             raise ConfigError(f"NN weight_decay must be >= 0, got {self.weight_decay!r}")
 
     @classmethod
-    def from_preset(cls, name: str = "nn") -> NNConfig:
-        """A preset shipped with respilot (``nn``: the paper's settings, used by NN and Res-NN alike)."""
-        return cls.from_dict(load_preset_dict(name), source=f"preset {name!r}")
-
-    @classmethod
-    def from_yaml(cls, path: str | Path) -> NNConfig:
-        """A preset file of your own (same keys as the shipped ``nn.yaml``)."""
-        return cls.from_dict(load_preset_dict(path), source=str(path))
-
-    @classmethod
     def from_dict(cls, raw: dict[str, Any], *, source: str = "<dict>") -> NNConfig:
-        raw = dict(raw)
-        method = raw.pop("method", "nn")
-        if method not in METHODS:
-            raise ConfigError(f"{source}: this preset is for method {method!r}, not one of {METHODS}")
+        raw = preset_body(raw, METHODS, source)
         check_keys(raw, {f.name for f in fields(cls)}, source)
         kwargs: dict[str, Any] = {}
         try:

@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections.abc import Iterable
 from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar, TypeVar
 
 import yaml
 
@@ -49,3 +49,35 @@ def check_keys(raw: Any, allowed: Iterable[str], source: str) -> None:
     unknown = sorted(set(raw) - allowed)
     if unknown:
         raise ConfigError(f"{source}: unknown keys {unknown}; allowed: {sorted(allowed)}")
+
+
+_Config = TypeVar("_Config", bound="PresetConfig")
+
+
+class PresetConfig:
+    """``from_preset`` / ``from_yaml`` for a method's config class, which supplies ``PRESET`` (its shipped
+    preset's name) and ``from_dict(raw, *, source)``."""
+
+    PRESET: ClassVar[str]
+
+    @classmethod
+    def from_preset(cls: type[_Config], name: str | None = None) -> _Config:
+        """A preset shipped with respilot (by default the method's own, with the paper's settings)."""
+        name = name or cls.PRESET
+        return cls.from_dict(load_preset_dict(name), source=f"preset {name!r}")  # type: ignore[attr-defined]
+
+    @classmethod
+    def from_yaml(cls: type[_Config], path: str | Path) -> _Config:
+        """A preset file of your own (same keys as the shipped one)."""
+        return cls.from_dict(load_preset_dict(path), source=str(path))  # type: ignore[attr-defined]
+
+
+def preset_body(raw: dict[str, Any], methods: tuple[str, ...], source: str) -> dict[str, Any]:
+    """A copy of a parsed preset without its ``method`` (checked against ``methods``) and ``hand`` keys."""
+    body = dict(raw)
+    method = body.pop("method", methods[0])
+    if method not in methods:
+        expected = repr(methods[0]) if len(methods) == 1 else f"one of {methods}"
+        raise ConfigError(f"{source}: this preset is for method {method!r}, not {expected}")
+    body.pop("hand", None)
+    return body
