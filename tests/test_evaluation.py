@@ -46,6 +46,22 @@ def test_the_sweep_is_long_deterministic_smooth_and_human() -> None:
     assert other.shape != angles.shape or not np.array_equal(other, angles)
 
 
+def test_sweep_joints_move_on_their_own_schedules() -> None:
+    from respilot.evaluation.sweep import _asynchronous_progress
+
+    rng = np.random.default_rng(3)
+    progress = _asynchronous_progress(60, 0.25, rng)
+    assert progress.shape == (60, 20) and (np.diff(progress, axis=0) >= -1e-12).all()
+    np.testing.assert_allclose(progress[-1], 1.0)  # every joint arrives
+    onset = (progress > 0.01).argmax(axis=0)
+    assert onset.max() - onset.min() >= 3  # not in lockstep
+    for finger_start in (4, 8, 12, 16):  # the DIP keeps the PIP's schedule
+        np.testing.assert_array_equal(progress[:, finger_start + 2], progress[:, finger_start + 3])
+    # a joint moves for about the nominal duration, so none is faster than in lockstep
+    lockstep_peak = 1.875 / (60 / 1.25)
+    assert np.diff(progress, axis=0).max() < 1.15 * lockstep_peak
+
+
 def fake_evaluation(name: str, values: dict[str, tuple[float, float]]) -> dict:
     return {"operator": name, "results": {m: {"joint_rad4": j, "fingertip_cm3": f} for m, (j, f) in values.items()}}
 

@@ -61,6 +61,7 @@ class OperatorProfile:
         enslaving: how much a neighbouring finger flexes along when one finger is moved on its own
             (people cannot move one finger in isolation: about 0.15-0.45 of the instructed finger's
             flexion reaches its neighbours, less for those farther away; Zatsiorsky, Li & Latash 2000).
+        asynchrony: how late (fraction of a transition) a joint may start moving after the first one.
     """
 
     operator: SyntheticOperator
@@ -69,6 +70,7 @@ class OperatorProfile:
     tremor_deg: float
     reach: float
     enslaving: float = 0.25
+    asynchrony: float = 0.25
 
     @property
     def name(self) -> str:
@@ -99,6 +101,7 @@ def paper_operators(seed: int = 0) -> tuple[OperatorProfile, ...]:
                 tremor_deg=float(rng.uniform(0.3, 1.0)),
                 reach=float(rng.uniform(0.85, 1.0)),
                 enslaving=float(rng.uniform(0.15, 0.4)),
+                asynchrony=float(rng.uniform(0.15, 0.3)),
             )
         )
     return tuple(profiles)

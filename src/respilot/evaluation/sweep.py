@@ -122,22 +122,42 @@ def _pass_keyframes(profile: OperatorProfile, rng: np.random.Generator) -> list[
     return [pose for index in order for pose in segments[index]]
 
 
+def _asynchronous_progress(n: int, asynchrony: float, rng: np.random.Generator) -> NDArray[np.float64]:
+    """(n, 20) minimum-jerk progress of one transition, each joint on its own schedule.
+
+    People do not move all joints of a hand in lockstep: each joint moves for about the nominal
+    duration of the transition but starts up to ``asynchrony`` of it late (proximal and distal joints
+    start tens of milliseconds apart in reaching and grasping), so a transition lasts up to
+    ``1 + asynchrony`` times the nominal duration and no joint moves faster than it would in lockstep.
+    The DIP keeps the PIP's schedule (they are coupled).
+    """
+    u = np.arange(1, n + 1)[:, None] / n
+    span = np.minimum(rng.uniform(0.9, 1.1, N_GLOVE_ANGLES) / (1.0 + asynchrony), 1.0)
+    lag = rng.uniform(0.0, 1.0, N_GLOVE_ANGLES) * (1.0 - span)
+    for finger in _FINGERS:
+        pip = DIGIT_SLICES[finger].start + 2
+        lag[pip + 1], span[pip + 1] = lag[pip], span[pip]
+    s = np.clip((u - lag) / span, 0.0, 1.0)
+    return s**3 * (10 - 15 * s + 6 * s**2)
+
+
 def workspace_sweep(
     profile: OperatorProfile, *, passes: int = 3, seed: int = 0
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """``(t_s, glove_angles_rad)`` of the operator's sweep: (T,) and (T, 20), T >= 5,000 for 3 passes."""
     rng = np.random.default_rng([seed, profile.operator.seed, 7])
     keyframes = [np.zeros(N_GLOVE_ANGLES)]
+    matching_error_rad = np.deg2rad(profile.operator.matching_error_deg)
     for _ in range(passes):
         for pose in _pass_keyframes(profile, rng):
             jitter = 1.0 + rng.uniform(-0.08, 0.08, N_GLOVE_ANGLES)  # no two passes alike
-            keyframes.append(np.clip(pose * jitter, _LOW, _HIGH))
+            error = rng.normal(scale=matching_error_rad, size=N_GLOVE_ANGLES)  # copying a video, as copying a pose
+            keyframes.append(np.clip(pose * jitter + error, _LOW, _HIGH))
     segments = [keyframes[0][None]]
     for start, end in itertools.pairwise(keyframes):
         seconds = rng.uniform(0.3, 0.55) / profile.pace
-        n = max(int(seconds * RATE_HZ), 2)
-        s = np.arange(1, n + 1)[:, None] / n
-        s = s**3 * (10 - 15 * s + 6 * s**2)
+        n = max(int(seconds * (1.0 + profile.asynchrony) * RATE_HZ), 2)
+        s = _asynchronous_progress(n, profile.asynchrony, rng)
         hold = int(rng.integers(3, 15))
         segments.append(start + s * (end - start))
         segments.append(np.repeat(end[None], hold, axis=0))
