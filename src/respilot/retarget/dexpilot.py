@@ -45,7 +45,7 @@ from respilot.hands.human import HumanHand
 from respilot.hands.robot import RobotHand
 from respilot.optim import BoxNewton, SlsqpSolver, SolveReport
 from respilot.retarget.base import Retargeter, RetargetResult, Status
-from respilot.retarget.hkvm import SOLVERS, NewtonOptions, SlsqpOptions
+from respilot.retarget.hkvm import SOLVERS, NewtonOptions, SlsqpOptions, vector_matching_kwargs
 from respilot.retarget.presets import PresetConfig, check_keys, preset_body
 from respilot.retarget.vectors import DEXPILOT_VECTORS, KeypointVectors
 
@@ -158,20 +158,7 @@ class DexPilotConfig(PresetConfig):
                     if not isinstance(raw[key], bool):
                         raise ConfigError(f"{source}: {key} must be true or false, got {raw[key]!r}")
                     kwargs[key] = raw[key]
-            if "solver" in raw:
-                kwargs["solver"] = str(raw["solver"])
-            if "vectors" in raw:
-                kwargs["vectors"] = tuple((str(a), str(b)) for a, b in raw["vectors"])
-            if "newton" in raw:
-                check_keys(raw["newton"], {f.name for f in fields(NewtonOptions)}, f"{source} newton")
-                kwargs["newton"] = NewtonOptions(**raw["newton"])
-            if "slsqp" in raw:
-                check_keys(raw["slsqp"], {f.name for f in fields(SlsqpOptions)}, f"{source} slsqp")
-                kwargs["slsqp"] = SlsqpOptions(**raw["slsqp"])
-            if "human_hand" in raw:
-                check_keys(raw["human_hand"], {"length_m", "breadth_m"}, f"{source} human_hand")
-                kwargs["human_hand_length_m"] = float(raw["human_hand"].get("length_m", 0.19))
-                kwargs["human_hand_breadth_m"] = float(raw["human_hand"].get("breadth_m", 0.085))
+            kwargs.update(vector_matching_kwargs(raw, source))
         except (TypeError, ValueError) as error:
             raise ConfigError(f"{source}: malformed DexPilot preset: {error}") from None
         return cls(**kwargs)

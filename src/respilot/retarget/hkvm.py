@@ -50,6 +50,28 @@ class SlsqpOptions:
     max_evals: int = 200
 
 
+def vector_matching_kwargs(raw: dict[str, Any], source: str) -> dict[str, Any]:
+    """Config keyword arguments from the preset keys every vector-matching method shares: ``solver``,
+    ``vectors``, ``newton``, ``slsqp`` and ``human_hand`` (HKVM and DexPilot). Raises ConfigError,
+    TypeError or ValueError on malformed values."""
+    kwargs: dict[str, Any] = {}
+    if "solver" in raw:
+        kwargs["solver"] = str(raw["solver"])
+    if "vectors" in raw:
+        kwargs["vectors"] = tuple((str(a), str(b)) for a, b in raw["vectors"])
+    if "newton" in raw:
+        check_keys(raw["newton"], {f.name for f in fields(NewtonOptions)}, f"{source} newton")
+        kwargs["newton"] = NewtonOptions(**raw["newton"])
+    if "slsqp" in raw:
+        check_keys(raw["slsqp"], {f.name for f in fields(SlsqpOptions)}, f"{source} slsqp")
+        kwargs["slsqp"] = SlsqpOptions(**raw["slsqp"])
+    if "human_hand" in raw:
+        check_keys(raw["human_hand"], {"length_m", "breadth_m"}, f"{source} human_hand")
+        kwargs["human_hand_length_m"] = float(raw["human_hand"].get("length_m", 0.19))
+        kwargs["human_hand_breadth_m"] = float(raw["human_hand"].get("breadth_m", 0.085))
+    return kwargs
+
+
 @dataclass(frozen=True)
 class HKVMConfig(PresetConfig):
     """HKVM settings; :meth:`from_preset` / :meth:`from_yaml` read them from a YAML preset.
@@ -104,20 +126,7 @@ class HKVMConfig(PresetConfig):
                 kwargs["cold_start_both_solvers"] = bool(raw["cold_start_both_solvers"])
             if "time_budget_ms" in raw:
                 kwargs["time_budget_ms"] = None if raw["time_budget_ms"] is None else float(raw["time_budget_ms"])
-            if "solver" in raw:
-                kwargs["solver"] = str(raw["solver"])
-            if "vectors" in raw:
-                kwargs["vectors"] = tuple((str(a), str(b)) for a, b in raw["vectors"])
-            if "newton" in raw:
-                check_keys(raw["newton"], {f.name for f in fields(NewtonOptions)}, f"{source} newton")
-                kwargs["newton"] = NewtonOptions(**raw["newton"])
-            if "slsqp" in raw:
-                check_keys(raw["slsqp"], {f.name for f in fields(SlsqpOptions)}, f"{source} slsqp")
-                kwargs["slsqp"] = SlsqpOptions(**raw["slsqp"])
-            if "human_hand" in raw:
-                check_keys(raw["human_hand"], {"length_m", "breadth_m"}, f"{source} human_hand")
-                kwargs["human_hand_length_m"] = float(raw["human_hand"].get("length_m", 0.19))
-                kwargs["human_hand_breadth_m"] = float(raw["human_hand"].get("breadth_m", 0.085))
+            kwargs.update(vector_matching_kwargs(raw, source))
         except (TypeError, ValueError) as error:
             if isinstance(error, ConfigError):
                 raise
