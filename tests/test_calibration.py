@@ -39,7 +39,7 @@ def hand() -> RobotHand:
 
 @pytest.fixture(scope="module")
 def library(hand: RobotHand) -> PoseLibrary:
-    return load_pose_library("allegro_right_v1", hand=hand)
+    return load_pose_library("allegro_right_v2", hand=hand)
 
 
 @pytest.fixture(scope="module")
@@ -185,7 +185,7 @@ def test_the_file_alone_restores_an_identical_retargeter(tmp_path: Path, hand: R
     save_calibration(calibration, path)
     assert [p.name for p in tmp_path.iterdir()] == ["operator.json"]
     restored = load_calibration(path, hand=hand)
-    assert restored.library_id == "allegro_right_v1" and restored.operator["name"] == "test-op"
+    assert restored.library_id == "allegro_right_v2" and restored.operator["name"] == "test-op"
     original, again = ResGPRetargeter(hand, calibration), ResGPRetargeter(hand, restored)
     rng = np.random.default_rng(0)
     for k in range(20):

@@ -90,11 +90,35 @@ def test_joint_directions(human: HumanHand) -> None:
     assert human.keypoints(spread)[8, 1] > rest[8, 1] + 0.02  # positive spread: toward the thumb
 
 
-@pytest.mark.parametrize("finger, tip", [("index", 8), ("middle", 12), ("ring", 16)])
+@pytest.mark.parametrize("finger, tip", [("index", 8), ("middle", 12), ("ring", 16), ("pinky", 20)])
 def test_the_thumb_can_pinch_every_finger(finger: str, tip: int) -> None:
     for size in ((0.17, 0.08), (0.19, 0.085), (0.205, 0.09)):
         keypoints = HumanHand(*size).keypoints(pinch_pose(finger, *size))
         assert np.linalg.norm(keypoints[4] - keypoints[tip]) < 0.002
+
+
+def test_a_flexed_thumb_crosses_the_palm() -> None:
+    from scipy.optimize import least_squares
+
+    human = HumanHand(0.19, 0.085)
+    angles = np.zeros(20)
+    angles[2:4] = np.deg2rad(60.0)  # MCP and IP flexed: the tip moves across the palm (ulnar), not out of it
+    rest, flexed = human.keypoints(np.zeros(20))[4], human.keypoints(angles)[4]
+    assert rest[1] - flexed[1] > 0.06 and flexed[0] - rest[0] < 0.03
+    low, high = HUMAN_RANGE_RAD[:4, 0], HUMAN_RANGE_RAD[:4, 1]
+    for target_hl in ((0.15, -0.02, 0.25), (0.15, -0.1, 0.18)):  # over the palm's centre, near its base
+        target = np.array(target_hl) * human.hand_length_m
+
+        def miss(x: np.ndarray, target: np.ndarray = target) -> np.ndarray:
+            pose = np.zeros(20)
+            pose[:4] = x
+            return human.keypoints(pose)[4] - target
+
+        best = min(
+            np.linalg.norm(least_squares(miss, start, bounds=(low, high)).fun)
+            for start in (low + 0.25 * (high - low), low + 0.75 * (high - low), 0.5 * (low + high))
+        )
+        assert best < 0.0125, best
 
 
 def test_bad_sizes_and_angles() -> None:

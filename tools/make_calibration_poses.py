@@ -1,4 +1,4 @@
-"""Design the 24 Allegro calibration poses and write ``src/respilot/calibration/data/allegro_right_v1.yaml``.
+"""Design the 24 Allegro calibration poses and write ``src/respilot/calibration/data/allegro_right_v2.yaml``.
 
 Each pose pairs a robot configuration at the boundary of the Allegro's workspace with the human hand
 configuration at the corresponding boundary of the human workspace (paper section 4, "Calibration").
@@ -38,7 +38,7 @@ from respilot.glove import DIGIT_SLICES, HUMAN_RANGE_RAD
 from respilot.hands.human import HumanHand
 from respilot.hands.robot import RobotHand
 
-OUT = Path(__file__).resolve().parents[1] / "src" / "respilot" / "calibration" / "data" / "allegro_right_v1.yaml"
+OUT = Path(__file__).resolve().parents[1] / "src" / "respilot" / "calibration" / "data" / "allegro_right_v2.yaml"
 ROBOT = RobotHand.load("allegro_right")
 HUMAN = HumanHand(0.19, 0.085)
 MARGIN_RAD = 0.03
@@ -422,7 +422,7 @@ def main() -> None:
     assert len(poses) == 24, len(poses)
     document = {
         "schema": 1,
-        "id": "allegro_right_v1",
+        "id": "allegro_right_v2",
         "hand": "allegro_right",
         "description": "24 calibration poses for the Allegro right hand: robot configurations at the boundary of the "
         "robot's workspace paired with human configurations at the corresponding boundary of the human workspace "

@@ -409,7 +409,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--recording", type=Path, help="recorded calibration .npz: pose_ids, glove_angles [rad], optional keypoints"
     )
     calibrate.add_argument("--out", type=Path, required=True, help="calibration file to write (JSON)")
-    calibrate.add_argument("--library", default="allegro_right_v1", help="calibration pose library (default: allegro_right_v1)")
+    calibrate.add_argument("--library", default="allegro_right_v2", help="calibration pose library (default: allegro_right_v2)")
     calibrate.add_argument(
         "--fitter", choices=("lbfgs", "adam"), default="lbfgs", help="GP fitter: lbfgs (fast) or adam (the paper's)"
     )
@@ -425,7 +425,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     sheet = commands.add_parser("calibration-sheet", help="render the calibration poses (robot beside human) as a PNG")
     sheet.add_argument("--out", type=Path, default=Path("docs/calibration_poses.png"), help="PNG to write")
-    sheet.add_argument("--library", default="allegro_right_v1", help="calibration pose library")
+    sheet.add_argument("--library", default="allegro_right_v2", help="calibration pose library")
     add_hand_options(sheet)
     sheet.set_defaults(run=_cmd_sheet)
 

@@ -1,6 +1,6 @@
 """The calibration pose library: robot configurations paired with human hand configurations.
 
-A library is a versioned data file in ``calibration/data`` (``allegro_right_v1.yaml``: the 24 poses of
+A library is a versioned data file in ``calibration/data`` (``allegro_right_v2.yaml``: the 24 poses of
 the ResPilot method for the Allegro right hand, designed by ``tools/make_calibration_poses.py``, see
 ``docs/calibration.md``). Each pose has a robot configuration at the boundary of the robot's workspace,
 the corresponding human configuration at the boundary of the human workspace, the fingers it labels
@@ -50,7 +50,7 @@ class PoseLibrary:
     """A set of calibration poses for one robot hand.
 
     Attributes:
-        id: library id, stored in every calibration file (``"allegro_right_v1"``).
+        id: library id, stored in every calibration file (``"allegro_right_v2"``).
         hand: robot hand name the robot configurations are for.
         poses: the poses, in the order an operator performs them.
         digest: SHA-256 of the library file, so a calibration can tell which exact poses it used.
@@ -87,7 +87,7 @@ def pose_library_names() -> tuple[str, ...]:
     return tuple(sorted(p.name.removesuffix(".yaml") for p in folder.iterdir() if p.name.endswith(".yaml")))
 
 
-def load_pose_library(name: str = "allegro_right_v1", *, hand: RobotHand | None = None) -> PoseLibrary:
+def load_pose_library(name: str = "allegro_right_v2", *, hand: RobotHand | None = None) -> PoseLibrary:
     """A shipped pose library by id; with ``hand`` also checks it fits that hand's joints and limits."""
     names = pose_library_names()
     if name not in names:

@@ -64,8 +64,13 @@ def _opposition(profile: OperatorProfile, finger: str, mcp: float, pip: float) -
         distance = np.linalg.norm(keypoints[4] - keypoints[_TIPS[finger]])
         return np.r_[(distance - 0.012) / 0.01, 0.02 * (x - base[thumb])]
 
-    start = np.clip(base[thumb] + np.deg2rad([-10, 20, 30, 20]), _LOW[thumb], _HIGH[thumb])
-    base[thumb] = least_squares(gap, start, bounds=(_LOW[thumb], _HIGH[thumb]), xtol=1e-8).x
+    # A few starts across the thumb's range: a single local solve can stop short of a reachable tip.
+    starts = [base[thumb] + np.deg2rad(offset) for offset in ([-10, 20, 30, 20], [20, 30, 50, 10], [-20, 30, 60, 30])]
+    solutions = [
+        least_squares(gap, np.clip(start, _LOW[thumb], _HIGH[thumb]), bounds=(_LOW[thumb], _HIGH[thumb]), xtol=1e-8)
+        for start in starts
+    ]
+    base[thumb] = min(solutions, key=lambda solution: solution.cost).x
     return base
 
 

@@ -13,7 +13,9 @@ along +z; spread turns a finger about the palm normal (positive toward the thumb
 about the finger's lateral axis (positive toward +x, the palm). The thumb chain starts at its CMC,
 0.1 HB palmar of the palm plane, pointing distally, radially and slightly palmar; CMC spread swings it
 radially, away from the index and mostly in the palm plane (toward +y, a little proximal and palmar),
-CMC flexion swings it palmar and across the palm (toward +x and -y), MCP and IP curl it.
+CMC flexion swings it palmar and across the palm (toward +x and -y), MCP and IP curl it in a plane
+turned 30 deg about the metacarpal (the pronated thumb), so a flexed thumb crosses the palm toward its
+ulnar side, can lie on the palm and opposes every fingertip, the little finger's included.
 """
 
 from __future__ import annotations
@@ -47,6 +49,15 @@ _THUMB_CMC_PALMAR_HB = 0.1
 # and the direction it flexes toward (palmar and across the palm).
 _THUMB_REST_DIRECTION = np.array([0.2, 0.6, 0.75])
 _THUMB_FLEX_HINT = np.array([1.0, -0.6, 0.0])
+# The thumb's phalanges flex in a plane turned about the metacarpal's long axis against the CMC's
+# flexion plane (the metacarpal is pronated), so MCP and IP flexion curl the tip across the palm
+# toward its ulnar side rather than straight out of it (negative: from +x toward -y). Without it the
+# fully flexed, adducted thumb stayed 3 cm in front of the palm and could not reach the little finger;
+# at 30 deg it reaches the palm's centre and base within about 1 cm and every fingertip, and still
+# meets a finger held nearly straight at 90 deg MCP flexion within 1.6 cm (at 45 deg the palm is
+# closer but the ring finger's far pinch opens to 2.7 cm: a fixed angle stands in for the thumb's
+# conjunct rotation, which grows with opposition).
+_THUMB_PRONATION_RAD = float(np.deg2rad(-30.0))
 
 
 def _thumb_base_rotation() -> NDArray[np.float64]:
@@ -64,6 +75,11 @@ def _rot_x(angle: NDArray[np.float64]) -> NDArray[np.float64]:
     out[..., 1, 1], out[..., 1, 2] = c, -s
     out[..., 2, 1], out[..., 2, 2] = s, c
     return out
+
+
+def _rot_z(angle: float) -> NDArray[np.float64]:
+    c, s = np.cos(angle), np.sin(angle)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
 def _rot_y(angle: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -144,7 +160,8 @@ class HumanHand:
             a = batch[:, 4 * i : 4 * i + 4]
             if i == 0:
                 # CMC spread about the local x (flex direction) axis, then flexion about local y.
-                frame = thumb_base @ _rot_x(-a[:, 0]) @ _rot_y(a[:, 1])
+                # The pronation turns the phalanges' flexion plane; it does not move the metacarpal.
+                frame = thumb_base @ _rot_x(-a[:, 0]) @ _rot_y(a[:, 1]) @ _rot_z(_THUMB_PRONATION_RAD)
                 flex = a[:, 2:]
             else:
                 frame = _rot_x(-a[:, 0]) @ _rot_y(a[:, 1])

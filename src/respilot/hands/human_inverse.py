@@ -11,7 +11,8 @@ Method. The keypoints (any frame, metres, MediaPipe order) are first expressed i
 frame with :func:`~respilot.frames.canonicalize_keypoints` (a left hand is mirrored into a right one).
 Per digit the three segment directions of its chain are taken (fingers: MCP->PIP, PIP->DIP, DIP->TIP;
 thumb: CMC->MCP, MCP->IP, IP->TIP, first rotated into the thumb base frame ``B`` of the forward model,
-i.e. multiplied by ``B.T``). The forward model points the first segment along
+i.e. multiplied by ``B.T``, and the phalanges turned back about the metacarpal by the thumb's pronation,
+which leaves a planar chain like a finger's). The forward model points the first segment along
 ``d0 = Rx(-s) Ry(f) e_z = (sin f, sin s cos f, cos s cos f)``, so
 
 * the flexion axis after those two rotations is ``y' = Rx(-s) e_y = (0, cos s, -sin s)`` (estimated as
@@ -42,7 +43,7 @@ from numpy.typing import NDArray
 from respilot.errors import InvalidInputError
 from respilot.frames import KEYPOINT_NAMES, N_KEYPOINTS, canonicalize_keypoints
 from respilot.glove import DIGIT_SLICES, DIGITS, N_GLOVE_ANGLES
-from respilot.hands.human import _thumb_base_rotation
+from respilot.hands.human import _THUMB_PRONATION_RAD, _thumb_base_rotation
 
 # A segment shorter than this has no usable direction [m].
 _MIN_SEGMENT_M = 1e-9
@@ -78,9 +79,23 @@ def glove_angles_from_keypoints(keypoints_m: object, *, side: str = "right") -> 
         segments = np.diff(canonical[:, first : first + 4], axis=1)  # (N, 3 segments, 3)
         _check_segments(segments, first)
         if i == 0:
-            segments = segments @ thumb_base  # row vectors: (B.T d).T = d.T B
+            segments = _unpronate(segments @ thumb_base)  # row vectors: (B.T d).T = d.T B
         out[:, DIGIT_SLICES[digit]] = _chain_angles(segments)
     return out.reshape(*points.shape[:-2], N_GLOVE_ANGLES)
+
+
+def _unpronate(segments: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Undo the thumb's pronation: turn the phalanx segments back by the pronation angle about the
+    metacarpal, which makes the chain planar as a finger's (the forward model's ``F Rz(p) F.T`` is a
+    turn by ``p`` about the metacarpal direction ``F e_z``)."""
+    axis = segments[:, 0] / np.linalg.norm(segments[:, 0], axis=-1, keepdims=True)
+    c, s = np.cos(-_THUMB_PRONATION_RAD), np.sin(-_THUMB_PRONATION_RAD)
+    out = segments.copy()
+    for k in (1, 2):
+        v = segments[:, k]
+        along = np.einsum("nc,nc->n", axis, v)[:, None] * axis
+        out[:, k] = v * c + np.cross(axis, v) * s + along * (1.0 - c)
+    return out
 
 
 def _check_segments(segments: NDArray[np.float64], first: int) -> None:
