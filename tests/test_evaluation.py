@@ -134,3 +134,64 @@ def test_demo_writes_a_report(tmp_path: Path, capsys) -> None:
     report = (out / "README.md").read_text()
     assert "Table 2" in report and "Res-GP / HKVM" in report and "pipeline_index" in report
     assert "demo report" in capsys.readouterr().out
+
+
+def _real_style_files(tmp_path: Path, *, keypoints_only: bool) -> tuple[Path, Path, int]:
+    """A recorded sweep as a real operator's would arrive (camera keypoints in a camera frame, or glove
+    angles only; a tracking dropout) and that operator's calibration file."""
+    from respilot.calibration.file import save_calibration
+    from respilot.calibration.fit import calibrate
+    from respilot.calibration.poses import load_pose_library
+
+    hand = RobotHand.load("allegro_right")
+    profile = paper_operators()[3]
+    library = load_pose_library(hand=hand)
+    calibration = calibrate(profile.operator.calibrate(library), hand, library, operator={"name": "real-op"})
+    calibration_path = tmp_path / "calibration.json"
+    save_calibration(calibration, calibration_path)
+    t, angles = workspace_sweep(profile)
+    t, angles = t[::6], angles[::6]  # ~1,300 frames: keeps the test short
+    recording_path = tmp_path / "sweep.npz"
+    if keypoints_only:
+        rotation, _ = np.linalg.qr(np.random.default_rng(4).normal(size=(3, 3)))
+        keypoints = profile.operator.hand.keypoints(angles) @ rotation.T + np.array([0.3, -0.1, 0.6])
+        keypoints[100:103] = np.nan  # the tracker lost the hand for three frames
+        np.savez(recording_path, t=t, keypoints=keypoints)
+    else:
+        angles = angles.copy()
+        angles[50] = np.nan
+        np.savez(recording_path, t=t, glove_angles=angles)
+    return recording_path, calibration_path, len(t)
+
+
+@pytest.mark.parametrize("keypoints_only", [True, False])
+def test_evaluate_a_real_operators_recording(tmp_path: Path, keypoints_only: bool) -> None:
+    from respilot.evaluation.workspace_eval import evaluate_recording
+
+    recording, calibration, n = _real_style_files(tmp_path, keypoints_only=keypoints_only)
+    hand = RobotHand.load("allegro_right")
+    evaluation = evaluate_recording(recording, calibration, hand, methods=("joint", "hkvm", "resgp"))
+    skipped = 3 if keypoints_only else 1
+    assert evaluation["operator"] == "real-op" and evaluation["skipped_frames"] == skipped
+    assert evaluation["frames"] == n - skipped
+    results = evaluation["results"]
+    assert all(results[m]["joint_rad4"] > 0 and results[m]["fingertip_cm3"] > 0 for m in ("joint", "hkvm", "resgp"))
+    assert results["resgp"]["fingertip_cm3"] > results["hkvm"]["fingertip_cm3"]
+
+
+def test_evaluate_workspace_cli_on_recordings(tmp_path: Path, capsys) -> None:
+    from respilot.cli import main
+
+    recording, calibration, _ = _real_style_files(tmp_path, keypoints_only=True)
+    out = tmp_path / "report"
+    argv = ["evaluate", "workspace", "--recording", str(recording), "--calibration", str(calibration)]
+    assert main([*argv, "--name", "subject-0", "--methods", "joint", "resgp", "--out", str(out)]) == 0
+    with (out / "workspace.csv").open() as file:
+        rows = list(csv.DictReader(file))
+    assert {r["operator"] for r in rows} == {"subject-0", "mean"} and {r["method"] for r in rows} == {"joint", "resgp"}
+    assert main([*argv, "--recording", str(recording), "--out", str(out)]) == 2  # two recordings, one calibration
+    assert "one --calibration per --recording" in capsys.readouterr().err
+    short = tmp_path / "short.npz"
+    np.savez(short, glove_angles=np.zeros((20, 20)))
+    assert main(["evaluate", "workspace", "--recording", str(short), "--calibration", str(calibration)]) == 2
+    assert "only 20 usable frames" in capsys.readouterr().err

@@ -166,3 +166,21 @@ def test_a_noisy_fist_keeps_its_spread_and_flexion() -> None:
     # A finger curled past the gimbal point is read from its bend plane: no flips to the mirrored branch.
     assert error[:, spreads].max() < 0.6, error[:, spreads].max()
     assert np.median(error, axis=0).max() < 0.2
+
+
+def test_a_table_top_is_read_with_a_human_spread() -> None:
+    # Straight fingers at 90 deg MCP flexion, the DIPs slightly hyperextended: the spread barely moves a
+    # keypoint, and the exact twin (s + pi, pi - f, -joints) must not be returned (it was, for 5 of 1,300
+    # sweep frames, as a spread of -178 deg that HandFrame then rejected).
+    hand = HumanHand(0.18, 0.08)
+    rng = np.random.default_rng(8)
+    angles = np.zeros((200, 20))
+    for start in (4, 8, 12, 16):
+        angles[:, start] = np.deg2rad(rng.uniform(-5.0, 5.0, 200))
+        angles[:, start + 1] = np.deg2rad(rng.uniform(86.0, 90.0, 200))
+        angles[:, start + 2] = np.deg2rad(rng.uniform(0.0, 1.0, 200))
+        angles[:, start + 3] = np.deg2rad(rng.uniform(-3.0, 0.0, 200))
+    recovered = glove_angles_from_keypoints(hand.keypoints(angles))
+    spreads = recovered[:, [4, 8, 12, 16]]
+    assert np.abs(spreads).max() < np.deg2rad(10.0)
+    np.testing.assert_allclose(hand.keypoints(recovered), hand.keypoints(angles), atol=1e-9)

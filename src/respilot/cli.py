@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from respilot import __version__
-from respilot.errors import InvalidInputError, RespilotError, UnknownNameError
+from respilot.errors import ConfigError, InvalidInputError, RespilotError, UnknownNameError
 from respilot.hands.human import HumanHand
 from respilot.io.atomic import write_text_atomic
 from respilot.progress import Progress
@@ -282,8 +282,45 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     from respilot.evaluation.operators import paper_operators
 
     hand = _load_hand(args)
+    if args.recording or args.calibration:
+        return _evaluate_recordings(args, hand)
     profiles = paper_operators(seed=args.seed)[: args.operators]
     _evaluate_workspace(args, hand, profiles, args.out)
+    return 0
+
+
+def _evaluate_recordings(args: argparse.Namespace, hand) -> int:  # type: ignore[no-untyped-def]
+    from respilot.evaluation.report import markdown_tables, write_workspace_report
+    from respilot.evaluation.workspace_eval import METHODS, evaluate_recording
+
+    recordings, calibrations, names = args.recording or [], args.calibration or [], args.name or []
+    if len(recordings) != len(calibrations):
+        raise ConfigError(
+            f"give one --calibration per --recording (got {len(recordings)} recordings, {len(calibrations)} calibrations)"
+        )
+    if names and len(names) != len(recordings):
+        raise ConfigError(f"give one --name per --recording or none (got {len(names)} names, {len(recordings)} recordings)")
+    methods = tuple(args.methods) if args.methods else METHODS
+    evaluations = []
+    for k, (recording, calibration) in enumerate(zip(recordings, calibrations, strict=True)):
+        say = lambda text: print(text, file=sys.stderr, flush=True)  # noqa: E731
+        evaluation = evaluate_recording(
+            recording,
+            calibration,
+            hand,
+            name=names[k] if names else None,
+            side=args.side,
+            methods=methods,
+            nn_epochs=1000 if args.quick else None,
+            progress=say,
+        )
+        if evaluation["skipped_frames"]:
+            say(f"  {recording}: {evaluation['skipped_frames']} unusable frames left out")
+        evaluations.append(evaluation)
+    paths = write_workspace_report(evaluations, args.out)
+    print(markdown_tables(evaluations))
+    for path in paths:
+        print(f"wrote {path}", file=sys.stderr)
     return 0
 
 
@@ -453,6 +490,17 @@ def build_parser() -> argparse.ArgumentParser:
     workspace.add_argument("--methods", nargs="+", help="a subset of joint ik hkvm dexpilot nn gp resnn resgp")
     workspace.add_argument("--quick", action="store_true", help="train the neural baselines for 1,000 instead of 5,000 epochs")
     workspace.add_argument("--seed", type=int, default=0, help="operator seed")
+    workspace.add_argument(
+        "--recording",
+        type=Path,
+        action="append",
+        help="a real operator's workspace recording (.npz as for retarget); repeat per operator, with --calibration",
+    )
+    workspace.add_argument(
+        "--calibration", type=Path, action="append", help="that operator's calibration file (one per --recording)"
+    )
+    workspace.add_argument("--name", action="append", help="that operator's name in the tables (default: from the calibration)")
+    workspace.add_argument("--side", choices=("right", "left"), default="right", help="the recorded hand (default right)")
     add_hand_options(workspace)
     workspace.set_defaults(run=_cmd_evaluate)
 

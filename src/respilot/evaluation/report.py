@@ -96,10 +96,13 @@ def markdown_tables(evaluations: list[dict[str, Any]]) -> str:
         lines += ["", "## Res-GP against the others", ""]
         for metric, name in (("joint_rad4", "joint"), ("fingertip_cm3", "fingertip")):
             e = mean[metric]
-            lines.append(
-                f"- {name}: Res-GP / HKVM = {e['resgp_over_hkvm']:.2f} (paper: {1.18 if name == 'joint' else 1.39}), "
-                f"Res-GP / best other ({LABELS[e['best_other']]}) = {e['resgp_over_best_other']:.2f}"
-            )
+            parts = []
+            if e["resgp_over_hkvm"] is not None:
+                parts.append(f"Res-GP / HKVM = {e['resgp_over_hkvm']:.2f} (paper: {1.18 if name == 'joint' else 1.39})")
+            if e["best_other"] is not None:
+                parts.append(f"Res-GP / best other ({LABELS[e['best_other']]}) = {e['resgp_over_best_other']:.2f}")
+            if parts:
+                lines.append(f"- {name}: " + ", ".join(parts))
         lines.append(
             f"- Res-GP highest for every operator on both metrics: {'yes' if info['resgp_highest_everywhere'] else 'no'}"
         )

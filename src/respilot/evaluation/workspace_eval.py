@@ -4,6 +4,8 @@ Per operator: calibrate on the 24 poses (their own matching), fit the GP-based m
 neural ones, generate the operator's workspace sweep (separate data), retarget it with each of the
 eight methods and measure the joint and fingertip workspaces (Algorithm 1). The Joint baseline takes
 its human ranges from the sweep itself, as the paper's does from the operator's recording.
+:func:`evaluate_recording` runs the same comparison on a real operator: their workspace recording and
+their calibration file (``respilot evaluate workspace --recording R.npz --calibration C.json``).
 """
 
 from __future__ import annotations
@@ -11,6 +13,7 @@ from __future__ import annotations
 import dataclasses
 import time
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -19,13 +22,16 @@ from numpy.typing import NDArray
 from respilot.calibration.fit import calibrate
 from respilot.calibration.model import Calibration
 from respilot.calibration.poses import load_pose_library
+from respilot.errors import InvalidInputError
 from respilot.evaluation.operators import OperatorProfile
 from respilot.evaluation.sweep import workspace_sweep
 from respilot.evaluation.workspace import fingertip_workspace, joint_workspace
 from respilot.frames import HandFrame
+from respilot.hands.human import HumanHand
 from respilot.hands.robot import RobotHand
-from respilot.retarget.base import Retargeter
+from respilot.retarget.base import Retargeter, require_glove_angles
 
+MIN_RECORDING_FRAMES = 100
 METHODS = ("joint", "ik", "hkvm", "dexpilot", "nn", "gp", "resnn", "resgp")
 LABELS = {
     "joint": "Joint",
@@ -86,7 +92,7 @@ def evaluate_operator(
     progress: Callable[[str], None] | None = None,
     keep: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """Workspaces of every method on one operator: {method: {"joint_rad4", "fingertip_cm3", ...}}.
+    """Workspaces of every method on one synthetic operator: {method: {"joint_rad4", "fingertip_cm3", ...}}.
 
     ``keep``, if given, receives the calibration, the sweep and the built retargeters (for the
     qualitative figure, so that nothing is trained twice).
@@ -99,6 +105,87 @@ def evaluate_operator(
     t_s, angles = workspace_sweep(profile)
     keypoints = profile.operator.hand.keypoints(angles)
     frames = [HandFrame(float(t), a, k) for t, a, k in zip(t_s, angles, keypoints, strict=True)]
+    evaluation = evaluate_frames(
+        profile.name, hand, calibration, frames, methods=methods, nn_epochs=nn_epochs, progress=say, keep=keep
+    )
+    evaluation.update(hand_length_m=profile.operator.hand_length_m, hand_width_m=profile.width_m)
+    return evaluation
+
+
+def evaluate_recording(
+    recording_path: str | Path,
+    calibration_path: str | Path,
+    hand: RobotHand,
+    *,
+    name: str | None = None,
+    side: str = "right",
+    methods: tuple[str, ...] = METHODS,
+    nn_epochs: int | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> dict[str, Any]:
+    """The same comparison on a real operator: their workspace recording and their calibration file.
+
+    The recording (``respilot retarget``'s input format: keypoints and/or glove angles) is completed in
+    batch, so every method gets the half it reads (glove angles from keypoints by the inverse human
+    model, keypoints from angles by the human model of the calibration's HKVM preset). Frames that are
+    not usable (non-finite, far outside the human range, degenerate) are left out of the trajectory and
+    counted in ``"skipped_frames"``; at least 100 usable frames are required.
+
+    Raises:
+        InvalidInputError, CalibrationError: an unreadable recording or calibration, a calibration for
+            another robot, or fewer than 100 usable frames.
+    """
+    from respilot.calibration.file import load_calibration
+    from respilot.io.recording import load_recording
+    from respilot.retarget.hkvm import HKVMConfig
+
+    calibration = load_calibration(calibration_path, hand=hand)
+    config = HKVMConfig.from_dict(calibration.hkvm, source=f"{calibration_path} hkvm")
+    human = HumanHand(config.human_hand_length_m, config.human_hand_breadth_m)
+    recording = load_recording(recording_path).completed(human, side=side)
+    frames, skipped = [], 0
+    for i in range(len(recording)):
+        try:
+            frames.append(_complete_frame(recording.frame(i, side=side), human))
+        except InvalidInputError:
+            skipped += 1
+    if len(frames) < MIN_RECORDING_FRAMES:
+        raise InvalidInputError(
+            f"{recording_path}: only {len(frames)} usable frames of {len(recording)} "
+            f"(a workspace needs at least {MIN_RECORDING_FRAMES})"
+        )
+    label = name or str(calibration.operator.get("name") or Path(recording_path).stem)
+    evaluation = evaluate_frames(label, hand, calibration, frames, methods=methods, nn_epochs=nn_epochs, progress=progress)
+    evaluation.update(recording=str(recording_path), calibration=str(calibration_path), skipped_frames=skipped)
+    return evaluation
+
+
+def _complete_frame(frame: HandFrame, human: HumanHand) -> HandFrame:
+    """A frame with both halves (batch completion leaves a recording with a degenerate frame as it was)."""
+    if frame.glove_angles_rad is not None and frame.keypoints_palm_m is not None:
+        return frame
+    if frame.glove_angles_rad is None:
+        from respilot.hands.human_inverse import glove_angles_from_keypoints
+
+        return HandFrame(frame.timestamp_s, glove_angles_from_keypoints(frame.keypoints_palm_m), frame.keypoints_palm_m)
+    return HandFrame(frame.timestamp_s, frame.glove_angles_rad, human.keypoints(frame.glove_angles_rad))
+
+
+def evaluate_frames(
+    name: str,
+    hand: RobotHand,
+    calibration: Calibration,
+    frames: list[HandFrame],
+    *,
+    methods: tuple[str, ...] = METHODS,
+    nn_epochs: int | None = None,
+    progress: Callable[[str], None] | None = None,
+    keep: dict[str, Any] | None = None,
+) -> dict[str, Any]:
+    """Retarget one operator's trajectory (frames carrying glove angles and keypoints) with each method
+    and measure its workspaces. The Joint baseline takes its ranges from these frames' glove angles."""
+    say = progress or (lambda text: None)
+    angles = np.stack([require_glove_angles(frame, "the workspace evaluation") for frame in frames])
     results: dict[str, Any] = {}
     if keep is not None:
         keep.update(calibration=calibration, sweep=angles)
@@ -120,10 +207,4 @@ def evaluate_operator(
             "ms_per_frame": 1e3 * (done - built) / len(frames),
         }
         say(f"  {LABELS[method]:<14} joint {joint.total:.4f} rad^4  fingertip {tip.total:7.1f} cm^3  ({len(frames)} frames)")
-    return {
-        "operator": profile.name,
-        "frames": len(frames),
-        "hand_length_m": profile.operator.hand_length_m,
-        "hand_width_m": profile.width_m,
-        "results": results,
-    }
+    return {"operator": name, "frames": len(frames), "results": results}

@@ -29,7 +29,8 @@ normals of the curled digit (``_chain_angles``), each weighted by how well it de
 is then measured about y' and may pass 90 deg. A curled finger keeps its spread under tracker noise
 (2 mm noise on a fist: no spread error above 1 rad in 500 trials). What stays undefined is the spread
 of a finger that is both straight and flexed 90 deg at the MCP (a table top): the spread then moves no
-keypoint, and whatever the noise suggests is returned.
+keypoint, and whatever the noise suggests is returned, within +-90 deg (of the two exact twins
+``(s, f, joints)`` and ``(s + pi, pi - f, -joints)`` the one with the human spread).
 
 Consecutive keypoints of a chain that coincide (a zero-length segment) have no direction and are
 rejected, as are wrong shapes, non-finite values and a degenerate palm.
@@ -141,4 +142,12 @@ def _chain_angles(segments: NDArray[np.float64]) -> NDArray[np.float64]:
     sine = np.einsum("nkc,nc->nk", np.cross(u, v), axis)
     cosine = np.einsum("nkc,nkc->nk", u, v)
     joints = np.arctan2(sine, cosine)
+    # (s + pi, pi - f, -joints) places every segment exactly where (s, f, joints) does. Where the axis
+    # is poorly determined (a straight digit at 90 deg first flexion) the estimate can land on that
+    # twin, with a spread near 180 deg that no hand has: take the twin whose spread lies within +-90 deg.
+    twin = np.abs(spread) > 0.5 * np.pi
+    spread = np.where(twin, spread - np.copysign(np.pi, spread), spread)
+    flex = np.where(twin, np.pi - flex, flex)
+    flex = np.where(flex > np.pi, flex - 2.0 * np.pi, flex)
+    joints = np.where(twin[:, None], -joints, joints)
     return np.column_stack([spread, flex, joints])
