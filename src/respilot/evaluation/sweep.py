@@ -4,7 +4,8 @@ The paper had each operator mimic a video of a hand moving through its workspace
 row. This is the synthetic counterpart, generated from the operator's own hand and habits (see
 :class:`~respilot.evaluation.operators.OperatorProfile`): each pass visits, in a seeded order, every
 finger's full flexion and extension, spreading and closing the fingers, a circumduction of the thumb
-around its CMC range, the thumb opposing each fingertip with the finger curled in (near the palm) and
+around its CMC range, the thumb's own flexion across the palm and extension out to the side, the thumb
+opposing each fingertip with the finger curled in (near the palm) and
 nearly straight (far from it), fists and the flat hand. Transitions are minimum-jerk, the DIP follows
 the PIP with the operator's coupling, the operator's personal range of motion applies, and tremor
 (8-12 Hz) plus slow drift are added. The pinches are solved on the operator's own hand by a rule of
@@ -109,6 +110,11 @@ def _pass_keyframes(profile: OperatorProfile, rng: np.random.Generator) -> list[
         pose[_c("thumb_ip_flex")] = 0.4 * _HIGH[_c("thumb_ip_flex")]
         circle.append(pose)
     segments.append(circle)
+    thumb = DIGIT_SLICES["thumb"]  # the thumb's own flexion (across the palm, to its base) and extension (out to the side)
+    thumb_flexed, thumb_extended = _relaxed(), _relaxed()
+    thumb_flexed[thumb] = reach * np.array([_LOW[thumb.start], *_HIGH[thumb.start + 1 : thumb.stop]])
+    thumb_extended[thumb] = reach * np.array([_HIGH[thumb.start], *_LOW[thumb.start + 1 : thumb.stop]])
+    segments.append([thumb_flexed, _relaxed(), thumb_extended, _relaxed()])
     for finger in ("index", "middle", "ring", "pinky"):  # opposition and pinches, near and far from the palm
         near = _opposition(profile, finger, 0.6 * reach, 0.75 * reach)  # finger curled in
         far = _opposition(profile, finger, 0.95, 0.15)  # finger nearly straight, bent at the knuckle to meet the thumb
