@@ -195,3 +195,25 @@ def test_evaluate_workspace_cli_on_recordings(tmp_path: Path, capsys) -> None:
     np.savez(short, glove_angles=np.zeros((20, 20)))
     assert main(["evaluate", "workspace", "--recording", str(short), "--calibration", str(calibration)]) == 2
     assert "only 20 usable frames" in capsys.readouterr().err
+
+
+def test_evaluate_qualitative_cli(tmp_path: Path) -> None:
+    pytest.importorskip("matplotlib")
+    from respilot.cli import main
+
+    out = tmp_path / "q.png"
+    assert main(["evaluate", "qualitative", "--out", str(out), "--methods", "hkvm", "resgp"]) == 0
+    assert out.stat().st_size > 10_000
+
+
+def test_evaluate_cli_rejects_bad_arguments(capsys) -> None:
+    from respilot.cli import EVALUATED_METHODS, main
+    from respilot.evaluation.workspace_eval import METHODS
+
+    assert EVALUATED_METHODS == METHODS
+    for argv in (["--operators", "0"], ["--operators", "6"], ["--methods", "hkvm", "dexpiolt"]):
+        with pytest.raises(SystemExit) as exit_info:
+            main(["evaluate", "workspace", *argv])
+        assert exit_info.value.code == 2
+    err = capsys.readouterr().err
+    assert "--operators" in err and "invalid choice: 'dexpiolt'" in err

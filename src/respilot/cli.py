@@ -28,6 +28,9 @@ from respilot.io.atomic import write_text_atomic
 from respilot.progress import Progress
 
 PROGRESS_MIN_FRAMES = 200
+# The evaluation's eight methods (respilot.evaluation.workspace_eval.METHODS, kept here so that --help
+# does not import the evaluation; a test checks the two agree).
+EVALUATED_METHODS = ("joint", "ik", "hkvm", "dexpilot", "nn", "gp", "resnn", "resgp")
 
 
 def _load_hand(args: argparse.Namespace):  # type: ignore[no-untyped-def]
@@ -485,9 +488,16 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate = commands.add_parser("evaluate", help="the paper's evaluation")
     evaluations = evaluate.add_subparsers(dest="evaluation", required=True)
     workspace = evaluations.add_parser("workspace", help="Tables 1 and 2: workspaces of all eight retargeters per operator")
-    workspace.add_argument("--operators", type=int, default=5, help="how many of the five synthetic operators (default 5)")
+    workspace.add_argument(
+        "--operators",
+        type=int,
+        choices=range(1, 6),
+        default=5,
+        metavar="{1..5}",
+        help="how many of the five synthetic operators (default 5)",
+    )
     workspace.add_argument("--out", type=Path, default=Path("build/evaluation"), help="output folder")
-    workspace.add_argument("--methods", nargs="+", help="a subset of joint ik hkvm dexpilot nn gp resnn resgp")
+    workspace.add_argument("--methods", nargs="+", choices=EVALUATED_METHODS, help="a subset of the eight (default: all)")
     workspace.add_argument("--quick", action="store_true", help="train the neural baselines for 1,000 instead of 5,000 epochs")
     workspace.add_argument("--seed", type=int, default=0, help="operator seed")
     workspace.add_argument(
@@ -503,6 +513,19 @@ def build_parser() -> argparse.ArgumentParser:
     workspace.add_argument("--side", choices=("right", "left"), default="right", help="the recorded hand (default right)")
     add_hand_options(workspace)
     workspace.set_defaults(run=_cmd_evaluate)
+    qualitative = evaluations.add_parser(
+        "qualitative", help="the qualitative figure: each retargeter's robot hand for a few human poses (PNG)"
+    )
+    qualitative.add_argument(
+        "--out",
+        type=Path,
+        default=Path("build/evaluation/qualitative.png"),
+        help="PNG to write (default build/evaluation/qualitative.png)",
+    )
+    qualitative.add_argument("--methods", nargs="+", choices=EVALUATED_METHODS, help="a subset of the eight (default: all)")
+    qualitative.add_argument("--quick", action="store_true", help="train the neural baselines for 1,000 instead of 5,000 epochs")
+    add_hand_options(qualitative)
+    qualitative.set_defaults(run=_cmd_qualitative)
 
     demo = commands.add_parser(
         "demo", help="the main job: calibrate an operator, compare the retargeters, time them, write a report"
@@ -510,7 +533,7 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--out", type=Path, default=Path("build/demo"), help="report folder")
     demo.add_argument("--quick", action="store_true", help="train the neural baselines for 1,000 instead of 5,000 epochs")
     demo.add_argument("--frames", type=int, default=2000, help="benchmark trajectory length")
-    demo.add_argument("--methods", nargs="+", help="compare only these methods (default: all eight)")
+    demo.add_argument("--methods", nargs="+", choices=EVALUATED_METHODS, help="compare only these methods (default: all eight)")
     add_hand_options(demo)
     demo.set_defaults(run=_cmd_demo)
 
