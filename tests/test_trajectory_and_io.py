@@ -49,6 +49,25 @@ def test_atomic_write_keeps_the_old_file_on_failure(tmp_path: Path) -> None:
     assert [p.name for p in path.parent.iterdir()] == ["file.txt"]
 
 
+def test_atomic_write_gives_ordinary_file_modes(tmp_path: Path) -> None:
+    import os
+
+    old = os.umask(0o022)
+    try:
+        fresh = tmp_path / "report.md"
+        write_text_atomic(fresh, "a")
+        assert fresh.stat().st_mode & 0o777 == 0o644  # not mkstemp's 0600: others can read the report
+        os.umask(0o077)
+        private = tmp_path / "private.md"
+        write_text_atomic(private, "b")
+        assert private.stat().st_mode & 0o777 == 0o600
+        fresh.chmod(0o640)
+        write_text_atomic(fresh, "c")  # replacing a file keeps its mode
+        assert fresh.stat().st_mode & 0o777 == 0o640 and fresh.read_text() == "c"
+    finally:
+        os.umask(old)
+
+
 def test_progress_prints_deciles_off_a_terminal() -> None:
     stream = io.StringIO()
     with Progress(50, "job", stream=stream) as bar:
