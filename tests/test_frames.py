@@ -109,3 +109,20 @@ def test_a_method_that_needs_angles_says_so(human: HumanHand) -> None:
     with pytest.raises(MissingInputError, match="'joint' needs glove angles, but the frame at t=2 s carries only keypoints"):
         require_glove_angles(frame, "joint")
     np.testing.assert_array_equal(require_glove_angles(HandFrame(0.0, np.zeros(20)), "joint"), np.zeros(20))
+
+
+def test_keypoints_in_the_wrong_unit_are_named(human: HumanHand, tmp_path) -> None:
+    keypoints = human.keypoints(np.zeros(20))
+    HandFrame.from_keypoints(keypoints * (0.13 / 0.19))  # a 13 cm child's hand is still a hand
+    for scale, hint in ((1000.0, "millimetres"), (100.0, "centimetres"), (0.1, "2-30 cm")):
+        with pytest.raises(InvalidInputError, match=hint):
+            HandFrame.from_keypoints(keypoints * scale)
+    batch = np.stack([keypoints, keypoints * 1000.0])
+    with pytest.raises(InvalidInputError, match=r"at index \(1,\)"):
+        canonicalize_keypoints(batch)
+
+    from respilot.cli import main
+
+    session = tmp_path / "mm.npz"
+    np.savez(session, keypoints=np.repeat(keypoints[None] * 1000.0, 3, axis=0))
+    assert main(["retarget", str(session), "--out", str(tmp_path / "q.npz"), "--no-progress"]) == 2

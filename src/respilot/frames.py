@@ -71,8 +71,32 @@ def _check_keypoint_array(keypoints_m: object) -> NDArray[np.float64]:
     finite = np.isfinite(points).all(axis=-1)
     if not finite.all():
         where = np.argwhere(~finite)[0]
-        raise InvalidInputError(f"keypoint {KEYPOINT_NAMES[where[-1]]} is not finite (at index {tuple(where)})")
+        raise InvalidInputError(f"keypoint {KEYPOINT_NAMES[where[-1]]} is not finite (at index {tuple(int(i) for i in where)})")
+    _check_hand_scale(points)
     return points
+
+
+# The wrist to middle-knuckle distance of a human hand [m]: about 8.5 cm for an adult (0.45 hand
+# length); anything outside these bounds is a unit mistake (millimetres, centimetres, normalised image
+# coordinates), not a hand. A zero distance is left to the degenerate-palm check.
+PALM_LENGTH_RANGE_M = (0.02, 0.3)
+
+
+def _check_hand_scale(points: NDArray[np.float64]) -> None:
+    palm = np.linalg.norm(points[..., MIDDLE_MCP, :] - points[..., WRIST, :], axis=-1)
+    low, high = PALM_LENGTH_RANGE_M
+    bad = (palm > 1e-9) & ((palm < low) | (palm > high))
+    if not bad.any():
+        return
+    where = np.argwhere(bad)[0] if bad.ndim else ()
+    value = float(palm[tuple(where)])
+    hint = " (are they in millimetres?)" if 1e3 * low <= value <= 1e3 * high else ""
+    hint = hint or (" (are they in centimetres?)" if 1e2 * low <= value <= 1e2 * high else "")
+    at = f" at index {tuple(int(i) for i in where)}" if len(where) else ""
+    raise InvalidInputError(
+        f"keypoints must be in metres: the wrist is {value:.4g} units from the middle knuckle{at}, but a hand's "
+        f"is {100 * low:g}-{100 * high:g} cm{hint}"
+    )
 
 
 def palm_frame_rotation(keypoints_m: object, *, side: str = "right") -> NDArray[np.float64]:
