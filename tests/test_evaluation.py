@@ -217,3 +217,17 @@ def test_evaluate_cli_rejects_bad_arguments(capsys) -> None:
         assert exit_info.value.code == 2
     err = capsys.readouterr().err
     assert "--operators" in err and "invalid choice: 'dexpiolt'" in err
+
+
+def test_parallel_evaluation_gives_the_serial_results() -> None:
+    from respilot.evaluation.workspace_eval import HandSource, evaluate_operators
+
+    profiles = paper_operators()[:2]
+    serial = evaluate_operators(profiles, HandSource(), methods=("joint", "resgp"), jobs=1)
+    parallel = evaluate_operators(profiles, HandSource(), methods=("joint", "resgp"), jobs=2)
+    assert [e["operator"] for e in parallel] == ["operator-0", "operator-1"]
+    for a, b in zip(serial, parallel, strict=True):
+        assert a["frames"] == b["frames"]
+        for method in ("joint", "resgp"):
+            assert a["results"][method]["joint_rad4"] == b["results"][method]["joint_rad4"]
+            assert a["results"][method]["fingertip_cm3"] == b["results"][method]["fingertip_cm3"]

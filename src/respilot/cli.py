@@ -258,27 +258,37 @@ def _cmd_teleop(args: argparse.Namespace) -> int:
 
 def _evaluate_workspace(args: argparse.Namespace, hand, profiles, out: Path, keep=None) -> list:  # type: ignore[no-untyped-def]
     from respilot.evaluation.report import markdown_tables, write_workspace_report
-    from respilot.evaluation.workspace_eval import METHODS, evaluate_operator
+    from respilot.evaluation.workspace_eval import METHODS, HandSource, evaluate_operator, evaluate_operators
 
     methods = tuple(args.methods) if getattr(args, "methods", None) else METHODS
     epochs = 1000 if args.quick else None
-    evaluations = []
-    for profile in profiles:
-        evaluations.append(
-            evaluate_operator(
-                profile,
-                hand,
-                methods=methods,
-                nn_epochs=epochs,
-                progress=lambda t: print(t, file=sys.stderr, flush=True),
-                keep=keep,
-            )
-        )
+    say = lambda t: print(t, file=sys.stderr, flush=True)  # noqa: E731
+    jobs = getattr(args, "jobs", None) or 1
+    if keep is not None or jobs == 1:  # in this process (the demo keeps the retargeters it built)
+        evaluations = [
+            evaluate_operator(profile, hand, methods=methods, nn_epochs=epochs, progress=say, keep=keep) for profile in profiles
+        ]
+    else:
+        source = HandSource(name=args.hand, urdf=_str_or_none(args.urdf), hand_yaml=_str_or_none(args.hand_yaml))
+        evaluations = evaluate_operators(profiles, source, methods=methods, nn_epochs=epochs, jobs=jobs, progress=say)
     paths = write_workspace_report(evaluations, out)
     print(markdown_tables(evaluations))
     for path in paths:
         print(f"wrote {path}", file=sys.stderr)
     return evaluations
+
+
+def _str_or_none(value: object) -> str | None:
+    return None if value is None else str(value)
+
+
+def _default_jobs() -> int:
+    import os
+
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not Linux
+        return max(1, os.cpu_count() or 1)
 
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
@@ -288,6 +298,9 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     if args.recording or args.calibration:
         return _evaluate_recordings(args, hand)
     profiles = paper_operators(seed=args.seed)[: args.operators]
+    if args.jobs is not None and args.jobs < 1:
+        raise ConfigError(f"--jobs must be at least 1, got {args.jobs}")
+    args.jobs = args.jobs or _default_jobs()
     _evaluate_workspace(args, hand, profiles, args.out)
     return 0
 
@@ -500,6 +513,12 @@ def build_parser() -> argparse.ArgumentParser:
     workspace.add_argument("--methods", nargs="+", choices=EVALUATED_METHODS, help="a subset of the eight (default: all)")
     workspace.add_argument("--quick", action="store_true", help="train the neural baselines for 1,000 instead of 5,000 epochs")
     workspace.add_argument("--seed", type=int, default=0, help="operator seed")
+    workspace.add_argument(
+        "--jobs",
+        type=int,
+        default=None,
+        help="operators evaluated at once, one process each (default: the CPUs available, at most one per operator)",
+    )
     workspace.add_argument(
         "--recording",
         type=Path,

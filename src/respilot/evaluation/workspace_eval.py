@@ -11,8 +11,11 @@ their calibration file (``respilot evaluate workspace --recording R.npz --calibr
 from __future__ import annotations
 
 import dataclasses
+import multiprocessing
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -110,6 +113,57 @@ def evaluate_operator(
     )
     evaluation.update(hand_length_m=profile.operator.hand_length_m, hand_width_m=profile.width_m)
     return evaluation
+
+
+@dataclass(frozen=True)
+class HandSource:
+    """How to load the robot hand in another process: a built-in name, or a URDF and hand YAML."""
+
+    name: str = "allegro_right"
+    urdf: str | None = None
+    hand_yaml: str | None = None
+
+    def load(self) -> RobotHand:
+        if self.urdf is not None and self.hand_yaml is not None:
+            return RobotHand.from_files(self.urdf, self.hand_yaml)
+        return RobotHand.load(self.name)
+
+
+def evaluate_operators(
+    profiles: Sequence[OperatorProfile],
+    hand: HandSource,
+    *,
+    methods: tuple[str, ...] = METHODS,
+    nn_epochs: int | None = None,
+    jobs: int = 1,
+    progress: Callable[[str], None] | None = None,
+) -> list[dict[str, Any]]:
+    """:func:`evaluate_operator` for each profile, in order, on up to ``jobs`` processes at once.
+
+    Every operator's evaluation is deterministic and independent of the others, so the results do not
+    depend on ``jobs`` (only the reported timings do, when processes share cores). Workers are spawned
+    (not forked: torch and BLAS threads do not survive a fork) and print their own progress lines,
+    prefixed with the operator's name.
+    """
+    jobs = max(1, min(jobs, len(profiles)))
+    if jobs == 1:
+        robot = hand.load()
+        return [evaluate_operator(p, robot, methods=methods, nn_epochs=nn_epochs, progress=progress) for p in profiles]
+    context = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=jobs, mp_context=context) as pool:
+        futures = [pool.submit(_evaluate_operator_job, p, hand, methods, nn_epochs, progress is not None) for p in profiles]
+        return [future.result() for future in futures]
+
+
+def _evaluate_operator_job(
+    profile: OperatorProfile, hand: HandSource, methods: tuple[str, ...], nn_epochs: int | None, verbose: bool
+) -> dict[str, Any]:
+    import sys
+
+    def say(text: str) -> None:
+        print(f"[{profile.name}] {text.strip()}", file=sys.stderr, flush=True)
+
+    return evaluate_operator(profile, hand.load(), methods=methods, nn_epochs=nn_epochs, progress=say if verbose else None)
 
 
 def evaluate_recording(
