@@ -36,6 +36,7 @@ from respilot.retarget.neural import (
     finger_seed,
     network_inputs,
     train_finger_network,
+    train_finger_networks,
 )
 
 torch = pytest.importorskip("torch")
@@ -231,3 +232,21 @@ def test_without_torch_the_module_imports_and_says_what_to_install(monkeypatch: 
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == TORCH_MISSING
+
+
+def test_fingers_trained_together_train_as_alone(nn: NNRetargeter) -> None:
+    # Batched training (one graph for all fingers, padded to the largest pose count) must give each
+    # finger the network it would get alone: same seeded start, same AdamW steps (up to float rounding).
+    config = QUICK.with_(epochs=200, drop_epoch=120)
+    jobs = []
+    for finger, residual in (("thumb", False), ("index", False), ("ring", True)):  # 20, 13 and 12 poses
+        data = nn.datasets[finger]
+        base = data.label_targets - data.residual_targets if residual else None
+        jobs.append((data.inputs_rad, data.label_targets, base, 11 + len(jobs)))
+    together = train_finger_networks(jobs, config)
+    for job, (state, loss, _) in zip(jobs, together, strict=True):
+        alone, alone_loss, _ = train_finger_network(job[0], job[1], job[2], config, seed=job[3])
+        assert list(state) == list(alone)
+        assert loss == pytest.approx(alone_loss, abs=1e-5)
+        for key in state:
+            np.testing.assert_allclose(state[key].numpy(), alone[key].numpy(), atol=2e-4)

@@ -47,6 +47,7 @@ __all__ = [
     "ResNNRetargeter",
     "finger_seed",
     "train_finger_network",
+    "train_finger_networks",
 ]
 
 TORCH_MISSING = "the NN baselines need torch: pip install 'respilot[learning]'"
@@ -193,7 +194,7 @@ class FingerTraining:
 
     Attributes:
         final_loss: the loss of the final weights on the training set (-1 is perfect).
-        seconds: wall time of the training [s].
+        seconds: wall time of the training [s] (of all fingers trained together with this one).
         epochs: training steps taken.
         n_poses: training set size.
         seed: the torch seed used.
@@ -239,52 +240,115 @@ def train_finger_network(
         ``(state, final_loss, seconds)``: the network's ``state_dict`` (float32 tensors), the loss of the
         final weights on the training set and the training wall time [s].
     """
+    return train_finger_networks([(inputs_rad, targets_rows, base_rows, config.seed if seed is None else seed)], config)[0]
+
+
+def train_finger_networks(
+    jobs: list[tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64] | None, int]],
+    config: NNConfig,
+) -> list[tuple[dict[str, Any], float, float]]:
+    """Train several fingers' networks at once, each exactly as :func:`train_finger_network` would.
+
+    ``jobs``: per finger ``(inputs_rad, targets_rows, base_rows, seed)``. Each network is initialised
+    from its own seed as alone; networks of the same shape are then stacked and trained in one batched
+    graph (block-diagonal: a finger's loss depends only on its own weights, the loss is the sum of the
+    fingers' mean losses, and AdamW is elementwise, so every finger takes the same steps it would take
+    alone, up to float rounding). That is one optimiser step per epoch for all fingers instead of one
+    per finger: about 3x faster for the Allegro's four. The returned seconds are the group's wall time.
+    """
     torch = _torch()
-    x_np = np.asarray(inputs_rad, dtype=np.float64)
-    y_np = np.asarray(targets_rows, dtype=np.float64)
-    if x_np.ndim != 2 or y_np.ndim != 2 or x_np.shape[0] != y_np.shape[0] or y_np.shape[1] % 2 or x_np.shape[0] == 0:
-        raise InvalidInputError(f"expected (m, d) inputs and (m, 2|f|) targets with m > 0, got {x_np.shape} and {y_np.shape}")
-    if base_rows is not None and np.shape(base_rows) != y_np.shape:
-        raise InvalidInputError(f"base rows must have the targets' shape {y_np.shape}, got {np.shape(base_rows)}")
-    m, n_out = y_np.shape
+    checked = []
+    for inputs_rad, targets_rows, base_rows, seed in jobs:
+        x_np = np.asarray(inputs_rad, dtype=np.float64)
+        y_np = np.asarray(targets_rows, dtype=np.float64)
+        if x_np.ndim != 2 or y_np.ndim != 2 or x_np.shape[0] != y_np.shape[0] or y_np.shape[1] % 2 or x_np.shape[0] == 0:
+            raise InvalidInputError(f"expected (m, d) inputs and (m, 2|f|) targets with m > 0, got {x_np.shape} and {y_np.shape}")
+        if base_rows is not None and np.shape(base_rows) != y_np.shape:
+            raise InvalidInputError(f"base rows must have the targets' shape {y_np.shape}, got {np.shape(base_rows)}")
+        checked.append((network_inputs(x_np), y_np, None if base_rows is None else np.asarray(base_rows, dtype=np.float64), seed))
+    groups: dict[tuple[int, int, bool], list[int]] = {}
+    for k, (x, y, base, _) in enumerate(checked):
+        groups.setdefault((x.shape[1], y.shape[1], base is not None), []).append(k)
+    results: list[tuple[dict[str, Any], float, float]] = [({}, 0.0, 0.0)] * len(checked)
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
     # Near a perfect fit the gradients and Adam's moments underflow into denormals, which the CPU handles
     # an order of magnitude slower: flushing them to zero halves the 5000-epoch training time.
     flushing = torch.set_flush_denormal(True)
-    start = time.perf_counter()
     try:
-        with torch.random.fork_rng(devices=[]):  # the caller's torch RNG state is left as it was
-            torch.manual_seed(config.seed if seed is None else seed)
-            x = torch.tensor(network_inputs(x_np), dtype=torch.float32)
-            labels = torch.tensor(y_np.reshape(m, -1, 2), dtype=torch.float32)
-            base = None if base_rows is None else torch.tensor(np.reshape(base_rows, (m, -1, 2)), dtype=torch.float32)
-            network = _build_network(torch, x.shape[1], n_out, config)
-            # fused: the same AdamW update in one kernel, ~3x faster per step than the default here (torch >= 2.4)
-            optimiser = torch.optim.AdamW(network.parameters(), lr=config.lr, weight_decay=config.weight_decay, fused=True)
-
-            def loss_of() -> Any:
-                rows = network(x).reshape(m, -1, 2)
-                if base is not None:
-                    rows = rows + base
-                return -torch.nn.functional.cosine_similarity(rows, labels, dim=-1).mean()
-
-            for epoch in range(config.epochs):
-                if epoch == config.drop_epoch:
-                    for group in optimiser.param_groups:
-                        group["lr"] = config.lr_after
-                optimiser.zero_grad(set_to_none=True)
-                loss = loss_of()
-                loss.backward()
-                optimiser.step()
-            with torch.no_grad():
-                final_loss = float(loss_of())
-            state = {k: v.detach().clone() for k, v in network.state_dict().items()}
+        for members in groups.values():
+            start = time.perf_counter()
+            trained = _train_group(torch, [checked[k] for k in members], config)
+            seconds = time.perf_counter() - start
+            for k, (state, loss) in zip(members, trained, strict=True):
+                results[k] = (state, loss, seconds)
     finally:
         torch.set_num_threads(threads)
         if flushing:  # torch cannot report the previous mode; off is its (and the CPU's) default
             torch.set_flush_denormal(False)
-    return state, final_loss, time.perf_counter() - start
+    return results
+
+
+def _train_group(torch: ModuleType, members: list[Any], config: NNConfig) -> list[tuple[dict[str, Any], float]]:
+    """Train networks of one shape in one batched graph; returns per member (state_dict, final loss)."""
+    g = len(members)
+    m_max = max(x.shape[0] for x, *_ in members)
+    n_in, n_out = members[0][0].shape[1], members[0][1].shape[1]
+    x = np.zeros((g, m_max, n_in))
+    labels = np.tile(np.array([1.0, 0.0]), (g, m_max, n_out // 2, 1))  # padding rows: masked out below
+    base = np.zeros_like(labels)
+    mask = np.zeros((g, m_max))
+    initial = []
+    with torch.random.fork_rng(devices=[]):  # the caller's torch RNG state is left as it was
+        for k, (xk, yk, bk, seed) in enumerate(members):
+            m = xk.shape[0]
+            x[k, :m], labels[k, :m], mask[k, :m] = xk, yk.reshape(m, -1, 2), 1.0
+            if bk is not None:
+                base[k, :m] = bk.reshape(m, -1, 2)
+            torch.manual_seed(seed)
+            initial.append(_build_network(torch, n_in, n_out, config))
+    linear = [i for i, layer in enumerate(initial[0]) if isinstance(layer, torch.nn.Linear)]
+    # Per layer a (g, in, out) weight and a (g, 1, out) bias, stacked from the separately seeded networks.
+    weights = [torch.stack([net[i].weight.detach().T for net in initial]).contiguous().requires_grad_() for i in linear]
+    biases = [torch.stack([net[i].bias.detach()[None] for net in initial]).contiguous().requires_grad_() for i in linear]
+    xt = torch.tensor(x, dtype=torch.float32)
+    lt = torch.tensor(labels, dtype=torch.float32)
+    bt = torch.tensor(base, dtype=torch.float32)
+    mt = torch.tensor(mask, dtype=torch.float32)
+    counts = mt.sum(dim=1)
+    residual = members[0][2] is not None
+    # fused: the same AdamW update in one kernel, ~3x faster per step than the default here (torch >= 2.4)
+    optimiser = torch.optim.AdamW([*weights, *biases], lr=config.lr, weight_decay=config.weight_decay, fused=True)
+
+    def losses() -> Any:
+        h = xt
+        for i, (w, b) in enumerate(zip(weights, biases, strict=True)):
+            h = torch.baddbmm(b, h, w)
+            if i < len(weights) - 1:
+                h = torch.relu(h)
+        rows = h.reshape(g, m_max, -1, 2)
+        if residual:
+            rows = rows + bt
+        similarity = torch.nn.functional.cosine_similarity(rows, lt, dim=-1).mean(dim=-1)  # (g, m) per pose
+        return -(similarity * mt).sum(dim=1) / counts  # per network: its own mean over its own poses
+
+    for epoch in range(config.epochs):
+        if epoch == config.drop_epoch:
+            for group in optimiser.param_groups:
+                group["lr"] = config.lr_after
+        optimiser.zero_grad(set_to_none=True)
+        losses().sum().backward()
+        optimiser.step()
+    with torch.no_grad():
+        final = losses()
+    out = []
+    for k in range(g):
+        state = {}
+        for layer, w, b in zip(linear, weights, biases, strict=True):
+            state[f"{layer}.weight"] = w[k].detach().T.clone()
+            state[f"{layer}.bias"] = b[k, 0].detach().clone()
+        out.append((state, float(final[k])))
+    return out
 
 
 class _NeuralRetargeter(Retargeter):
@@ -303,12 +367,19 @@ class _NeuralRetargeter(Retargeter):
         self.networks: dict[str, FingerNetwork] = {}
         self.training: dict[str, FingerTraining] = {}
         """Per finger: final training loss, training time, ... (see :class:`FingerTraining`)."""
-        for finger, data in self.datasets.items():
-            seed = finger_seed(self.config.seed, finger)
-            base = data.label_targets - data.residual_targets if self.residual else None
-            state, loss, seconds = train_finger_network(data.inputs_rad, data.label_targets, base, self.config, seed=seed)
+        jobs = [
+            (
+                data.inputs_rad,
+                data.label_targets,
+                data.label_targets - data.residual_targets if self.residual else None,
+                finger_seed(self.config.seed, finger),
+            )
+            for finger, data in self.datasets.items()
+        ]
+        trained = train_finger_networks(jobs, self.config)  # all fingers in one batched graph
+        for (finger, data), (state, loss, seconds), job in zip(self.datasets.items(), trained, jobs, strict=True):
             self.networks[finger] = FingerNetwork.from_state(state)
-            self.training[finger] = FingerTraining(loss, seconds, self.config.epochs, len(data.pose_ids), seed)
+            self.training[finger] = FingerTraining(loss, seconds, self.config.epochs, len(data.pose_ids), job[3])
         self.fingers = tuple(self.networks)
         self.joint_slices = tuple(hand.finger_slice(f) for f in self.fingers)
         self.digit_slices = tuple(DIGIT_SLICES[f] for f in self.fingers)
