@@ -257,7 +257,6 @@ def _cmd_teleop(args: argparse.Namespace) -> int:
 
 
 def _evaluate_workspace(args: argparse.Namespace, hand, profiles, out: Path, keep=None) -> list:  # type: ignore[no-untyped-def]
-    from respilot.evaluation.report import markdown_tables, write_workspace_report
     from respilot.evaluation.workspace_eval import METHODS, HandSource, evaluate_operator, evaluate_operators
 
     methods = tuple(args.methods) if getattr(args, "methods", None) else METHODS
@@ -271,11 +270,18 @@ def _evaluate_workspace(args: argparse.Namespace, hand, profiles, out: Path, kee
     else:
         source = HandSource(name=args.hand, urdf=_str_or_none(args.urdf), hand_yaml=_str_or_none(args.hand_yaml))
         evaluations = evaluate_operators(profiles, source, methods=methods, nn_epochs=epochs, jobs=jobs, progress=say)
+    _report_evaluations(evaluations, out)
+    return evaluations
+
+
+def _report_evaluations(evaluations: list[dict], out: Path) -> None:
+    """Write Tables 1-2 (md, csv, json, png) to ``out`` and print them."""
+    from respilot.evaluation.report import markdown_tables, write_workspace_report
+
     paths = write_workspace_report(evaluations, out)
     print(markdown_tables(evaluations))
     for path in paths:
         print(f"wrote {path}", file=sys.stderr)
-    return evaluations
 
 
 def _str_or_none(value: object) -> str | None:
@@ -306,7 +312,6 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
 
 
 def _evaluate_recordings(args: argparse.Namespace, hand) -> int:  # type: ignore[no-untyped-def]
-    from respilot.evaluation.report import markdown_tables, write_workspace_report
     from respilot.evaluation.workspace_eval import METHODS, evaluate_recording
 
     recordings, calibrations, names = args.recording or [], args.calibration or [], args.name or []
@@ -333,10 +338,7 @@ def _evaluate_recordings(args: argparse.Namespace, hand) -> int:  # type: ignore
         if evaluation["skipped_frames"]:
             say(f"  {recording}: {evaluation['skipped_frames']} unusable frames left out")
         evaluations.append(evaluation)
-    paths = write_workspace_report(evaluations, args.out)
-    print(markdown_tables(evaluations))
-    for path in paths:
-        print(f"wrote {path}", file=sys.stderr)
+    _report_evaluations(evaluations, args.out)
     return 0
 
 

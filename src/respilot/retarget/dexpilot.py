@@ -43,9 +43,9 @@ from respilot.errors import ConfigError
 from respilot.frames import HandFrame
 from respilot.hands.human import HumanHand
 from respilot.hands.robot import RobotHand
-from respilot.optim import BoxNewton, SlsqpSolver, SolveReport
+from respilot.optim import SlsqpSolver, SolveReport
 from respilot.retarget.base import Retargeter, RetargetResult, Status
-from respilot.retarget.hkvm import SOLVERS, NewtonOptions, SlsqpOptions, vector_matching_kwargs
+from respilot.retarget.hkvm import SOLVERS, NewtonOptions, SlsqpOptions, VectorMatchingSolvers, better_of, vector_matching_kwargs
 from respilot.retarget.presets import PresetConfig, check_keys, preset_body
 from respilot.retarget.vectors import DEXPILOT_VECTORS, KeypointVectors
 
@@ -408,17 +408,8 @@ class DexPilotRetargeter(Retargeter):
         self.vectors = KeypointVectors(hand, self.config.vectors)
         self.objective = DexPilotObjective(hand, self.vectors, self.config)
         self.human_hand = HumanHand(self.config.human_hand_length_m, self.config.human_hand_breadth_m)
-        newton, slsqp = self.config.newton, self.config.slsqp
-        self._newton = BoxNewton(
-            hand.lower_rad,
-            hand.upper_rad,
-            decrease_tol=newton.decrease_tol,
-            gradient_tol=newton.gradient_tol,
-            max_evals=newton.max_evals,
-        )
-        self._slsqp = SlsqpSolver(
-            hand.lower_rad, hand.upper_rad, ftol_rel=slsqp.ftol_rel, xtol_rel=slsqp.xtol_rel, max_evals=slsqp.max_evals
-        )
+        config = self.config
+        self.solvers = VectorMatchingSolvers(hand, config.newton, config.slsqp, config.solver, config.time_budget_ms, "DexPilot")
         self._initial_q = hand.clip(np.zeros(hand.n_joints))
         self._q_previous = self._initial_q.copy()  # warm start: the last solution
         self._q_output = self._initial_q.copy()  # the last output (filtered, if the filter is on)
@@ -467,10 +458,8 @@ class DexPilotRetargeter(Retargeter):
         projected = self.update_projection(human_vectors)
         report = self.solve(human_vectors, self._q_previous, projected=projected, start_s=start)
         if self._cold and self.config.cold_start_both_solvers:
-            other_solver = "slsqp" if self.config.solver == "newton" else "newton"
-            other = self.solve(human_vectors, self._q_previous, projected=projected, solver=other_solver, start_s=start)
-            best = other if other.status is not Status.HELD and other.value < report.value else report
-            report = best._replace(n_evals=report.n_evals + other.n_evals)
+            other = self.solve(human_vectors, self._q_previous, projected=projected, solver=self.solvers.other, start_s=start)
+            report = better_of(report, other)
         status, message, cost = report.status, report.message, report.value
         if status is Status.HELD or not np.isfinite(report.x).all() or not np.isfinite(cost):
             q = self._q_output.copy()
@@ -514,11 +503,4 @@ class DexPilotRetargeter(Retargeter):
         if state.any() and (np.linalg.norm(human_vectors_m, axis=1) < _DEGENERATE_M).any():
             fallback = self.vectors.robot(self.hand.keypoint_positions(self.hand.clip(q_init)))
         self.objective.set_human_vectors(human_vectors_m, state, fallback_directions=fallback)
-        budget = self.config.time_budget_ms
-        deadline = None if budget is None else (start_s if start_s is not None else time.perf_counter()) + budget * 1e-3
-        kind = solver or self.config.solver
-        if slsqp is not None or kind == "slsqp":
-            return (slsqp or self._slsqp).solve(self.objective.value_and_gradient, q_init, deadline_s=deadline)
-        if kind != "newton":
-            raise ConfigError(f"DexPilot solver must be one of {SOLVERS}, got {kind!r}")
-        return self._newton.solve(self.objective.value_gradient_hessian, q_init, deadline_s=deadline)
+        return self.solvers.solve(self.objective, q_init, solver=solver, start_s=start_s, slsqp=slsqp)

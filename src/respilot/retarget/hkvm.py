@@ -153,6 +153,69 @@ class HKVMConfig(PresetConfig):
         return replace(self, **changes)
 
 
+class VectorMatchingSolvers:
+    """The two solvers of a keypoint-vector-matching objective (HKVM, DexPilot) and their dispatch.
+
+    Args:
+        hand: the robot hand (joint bounds).
+        newton, slsqp: solver options.
+        solver: the configured default (``"newton"`` or ``"slsqp"``).
+        time_budget_ms: per-frame budget, counted from the frame's start (None: no limit).
+        method: the method's name, for error messages.
+    """
+
+    def __init__(
+        self,
+        hand: RobotHand,
+        newton: NewtonOptions,
+        slsqp: SlsqpOptions,
+        solver: str,
+        time_budget_ms: float | None,
+        method: str,
+    ) -> None:
+        self.newton = BoxNewton(
+            hand.lower_rad,
+            hand.upper_rad,
+            decrease_tol=newton.decrease_tol,
+            gradient_tol=newton.gradient_tol,
+            max_evals=newton.max_evals,
+        )
+        self.slsqp = SlsqpSolver(
+            hand.lower_rad, hand.upper_rad, ftol_rel=slsqp.ftol_rel, xtol_rel=slsqp.xtol_rel, max_evals=slsqp.max_evals
+        )
+        self.solver, self.time_budget_ms, self.method = solver, time_budget_ms, method
+
+    @property
+    def other(self) -> str:
+        """The solver that is not the default (the second opinion of a cold start)."""
+        return "slsqp" if self.solver == "newton" else "newton"
+
+    def solve(
+        self,
+        objective: Any,
+        q_init: NDArray[np.float64],
+        *,
+        solver: str | None = None,
+        start_s: float | None = None,
+        slsqp: SlsqpSolver | None = None,
+    ) -> SolveReport:
+        """Minimise ``objective`` (already set to this frame's human vectors) from ``q_init``."""
+        budget = self.time_budget_ms
+        deadline = None if budget is None else (start_s if start_s is not None else time.perf_counter()) + budget * 1e-3
+        kind = solver or self.solver
+        if slsqp is not None or kind == "slsqp":
+            return (slsqp or self.slsqp).solve(objective.value_and_gradient, q_init, deadline_s=deadline)
+        if kind != "newton":
+            raise ConfigError(f"{self.method} solver must be one of {SOLVERS}, got {kind!r}")
+        return self.newton.solve(objective.value_gradient_hessian, q_init, deadline_s=deadline)
+
+
+def better_of(first: SolveReport, second: SolveReport) -> SolveReport:
+    """The lower-cost of two solves of one frame (a held one never wins), counting both solves' evaluations."""
+    best = second if second.status is not Status.HELD and second.value < first.value else first
+    return best._replace(n_evals=first.n_evals + second.n_evals)
+
+
 class HKVMRetargeter(Retargeter):
     """HKVM with warm start. ``retarget()`` uses the previous output as the initial guess."""
 
@@ -164,17 +227,8 @@ class HKVMRetargeter(Retargeter):
         self.vectors = KeypointVectors(hand, self.config.vectors)
         self.objective = HKVMObjective(hand, self.vectors, beta=self.config.beta, gamma=self.config.gamma)
         self.human_hand = HumanHand(self.config.human_hand_length_m, self.config.human_hand_breadth_m)
-        newton, slsqp = self.config.newton, self.config.slsqp
-        self._newton = BoxNewton(
-            hand.lower_rad,
-            hand.upper_rad,
-            decrease_tol=newton.decrease_tol,
-            gradient_tol=newton.gradient_tol,
-            max_evals=newton.max_evals,
-        )
-        self._slsqp = SlsqpSolver(
-            hand.lower_rad, hand.upper_rad, ftol_rel=slsqp.ftol_rel, xtol_rel=slsqp.xtol_rel, max_evals=slsqp.max_evals
-        )
+        config = self.config
+        self.solvers = VectorMatchingSolvers(hand, config.newton, config.slsqp, config.solver, config.time_budget_ms, "HKVM")
         self._initial_q = hand.clip(np.zeros(hand.n_joints))
         self._q_previous = self._initial_q.copy()
         self._cold = True
@@ -199,13 +253,7 @@ class HKVMRetargeter(Retargeter):
         human_vectors = self.vectors.human(self.human_keypoints(frame))
         report = self.solve(human_vectors, self._q_previous, start_s=start)
         if self._cold and self.config.cold_start_both_solvers:
-            other = self.solve(
-                human_vectors, self._q_previous, solver="slsqp" if self.config.solver == "newton" else "newton", start_s=start
-            )
-            if other.status is not Status.HELD and other.value < report.value:
-                report = other._replace(n_evals=report.n_evals + other.n_evals)
-            else:
-                report = report._replace(n_evals=report.n_evals + other.n_evals)
+            report = better_of(report, self.solve(human_vectors, self._q_previous, solver=self.solvers.other, start_s=start))
         q = report.x
         status, message = report.status, report.message
         if status is Status.HELD or not np.isfinite(q).all():
@@ -235,11 +283,4 @@ class HKVMRetargeter(Retargeter):
             slsqp: an SLSQP solver with other tolerances (the benchmark's tight reference).
         """
         self.objective.set_human_vectors(human_vectors_m)
-        budget = self.config.time_budget_ms
-        deadline = None if budget is None else (start_s if start_s is not None else time.perf_counter()) + budget * 1e-3
-        kind = solver or self.config.solver
-        if slsqp is not None or kind == "slsqp":
-            return (slsqp or self._slsqp).solve(self.objective.value_and_gradient, q_init, deadline_s=deadline)
-        if kind != "newton":
-            raise ConfigError(f"HKVM solver must be one of {SOLVERS}, got {kind!r}")
-        return self._newton.solve(self.objective.value_gradient_hessian, q_init, deadline_s=deadline)
+        return self.solvers.solve(self.objective, q_init, solver=solver, start_s=start_s, slsqp=slsqp)
