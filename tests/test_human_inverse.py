@@ -2,15 +2,16 @@
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 import pytest
 
+from respilot.bench import trajectory
 from respilot.errors import InvalidInputError
-from respilot.glove import GLOVE_CHANNELS, HUMAN_RANGE_RAD
-from respilot.hands.human import HumanHand
+from respilot.frames import N_KEYPOINTS, HandFrame, canonicalize_keypoints
+from respilot.glove import DIGIT_SLICES, DIGITS, GLOVE_CHANNELS, HUMAN_RANGE_RAD, N_GLOVE_ANGLES
+from respilot.hands.human import _THUMB_PRONATION_RAD, HumanHand, _thumb_base_rotation
 from respilot.hands.human_inverse import glove_angles_from_keypoints
+from respilot.retarget.base import glove_angles_of
 
 from .conftest import random_rotation
 
@@ -143,16 +144,6 @@ def test_bad_input_is_rejected() -> None:
     assert glove_angles_from_keypoints(np.zeros((0, 21, 3))).shape == (0, 20)
 
 
-def test_speed_of_a_large_batch(rng: np.random.Generator) -> None:
-    keypoints = HumanHand().keypoints(random_angles(rng, 10_000))
-    glove_angles_from_keypoints(keypoints[:10])  # warm up
-    start = time.perf_counter()
-    angles = glove_angles_from_keypoints(keypoints)
-    elapsed = time.perf_counter() - start
-    print(f"\nglove_angles_from_keypoints: 10,000 frames in {elapsed * 1e3:.1f} ms ({elapsed / 1e4 * 1e6:.2f} us/frame)")
-    assert angles.shape == (10_000, 20)
-
-
 def test_a_noisy_fist_keeps_its_spread_and_flexion() -> None:
     from respilot.bench.trajectory import FIST
 
@@ -184,3 +175,129 @@ def test_a_table_top_is_read_with_a_human_spread() -> None:
     spreads = recovered[:, [4, 8, 12, 16]]
     assert np.abs(spreads).max() < np.deg2rad(10.0)
     np.testing.assert_allclose(hand.keypoints(recovered), hand.keypoints(angles), atol=1e-9)
+
+
+def fist_angles(rng: np.random.Generator, n: int) -> np.ndarray:
+    """The benchmark's fist and curled hands around it, fingers flexed past the gimbal point at the MCP."""
+    angles = trajectory.FIST + np.deg2rad(rng.uniform(-10.0, 10.0, size=(n, 20)))
+    angles[0] = trajectory.FIST
+    return angles
+
+
+def table_top_angles(rng: np.random.Generator, n: int) -> np.ndarray:
+    """Straight fingers at 86-90 deg MCP flexion, the DIPs slightly hyperextended (where the axis evidence of
+    the first segment and of the bend nearly cancel); the first rows exactly at 90 deg and straight (no
+    evidence at all: y' falls back to e_y) and with a slight spread or bend."""
+    angles = np.zeros((n, 20))
+    for start in (4, 8, 12, 16):
+        angles[:, start] = np.deg2rad(rng.uniform(-5.0, 5.0, n))
+        angles[:, start + 1] = np.deg2rad(rng.uniform(86.0, 90.0, n))
+        angles[:, start + 2] = np.deg2rad(rng.uniform(0.0, 1.0, n))
+        angles[:, start + 3] = np.deg2rad(rng.uniform(-3.0, 0.0, n))
+    angles[:4, 4:] = 0.0
+    angles[:4, 5::4] = np.pi / 2
+    angles[1, 4::4], angles[2, 6::4], angles[3, 7::4] = 0.05, 0.01, -0.02
+    return angles
+
+
+POSES = {"random": random_angles, "fist": fist_angles, "table top": table_top_angles}
+
+
+@pytest.mark.parametrize("noise_m", [0.0, 0.002])
+@pytest.mark.parametrize("poses", list(POSES))
+def test_the_fast_path_matches_the_reference_implementation(rng: np.random.Generator, poses: str, noise_m: float) -> None:
+    hand = HumanHand(0.19, 0.085)
+    keypoints = hand.keypoints(POSES[poses](rng, 2000)) + rng.normal(scale=noise_m, size=(2000, 21, 3))
+    rotation, offset = random_rotation(rng), rng.normal(size=3)
+    moved = keypoints @ rotation.T + offset
+    left = (keypoints * np.array([1.0, -1.0, 1.0])) @ rotation.T + offset
+    expected = _reference_glove_angles(moved)
+    # canonical=True: the reference canonicalises `moved` to exactly these keypoints first.
+    canonical = canonicalize_keypoints(moved)
+    np.testing.assert_allclose(glove_angles_from_keypoints(canonical, canonical=True), expected, rtol=0, atol=1e-12)
+    single = np.stack([glove_angles_from_keypoints(frame, canonical=True) for frame in canonical])
+    np.testing.assert_allclose(single, expected, rtol=0, atol=1e-12)
+    # What the retargeters call on a keypoint-only frame.
+    frames = [HandFrame.from_keypoints(points) for points in moved[:100]]
+    np.testing.assert_allclose(np.stack([glove_angles_of(frame) for frame in frames]), expected[:100], rtol=0, atol=1e-12)
+    # The default path, in any frame and for a mirrored left hand, batched and frame by frame.
+    np.testing.assert_allclose(glove_angles_from_keypoints(moved), expected, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(glove_angles_from_keypoints(moved[7]), expected[7], rtol=0, atol=1e-12)
+    expected_left = _reference_glove_angles(left, side="left")
+    np.testing.assert_allclose(glove_angles_from_keypoints(left, side="left"), expected_left, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(glove_angles_from_keypoints(left[7], side="left"), expected_left[7], rtol=0, atol=1e-12)
+
+
+def test_the_fast_path_checks_its_input() -> None:
+    good = HumanHand().keypoints(np.zeros(20))
+    with pytest.raises(InvalidInputError, match="shape"):
+        glove_angles_from_keypoints(np.zeros((20, 3)), canonical=True)
+    for index, name in [(8, "index_tip"), (0, "wrist")]:
+        bad = good.copy()
+        bad[index, 1] = np.inf
+        with pytest.raises(InvalidInputError, match=f"{name} is not finite"):
+            glove_angles_from_keypoints(bad, canonical=True)
+    batch = np.stack([good, good, good])
+    batch[2, 3] = batch[2, 2]
+    with pytest.raises(InvalidInputError, match="thumb_mcp and thumb_ip coincide in frame 2"):
+        glove_angles_from_keypoints(batch, canonical=True)
+    with pytest.raises(InvalidInputError, match="side"):
+        glove_angles_from_keypoints(good, side="both", canonical=True)
+    assert glove_angles_from_keypoints(np.zeros((0, 21, 3)), canonical=True).shape == (0, 20)
+
+
+# The implementation before the single-frame fast path (a Python loop over the digits, each doing its own
+# small numpy calls), copied verbatim except for the input checks, which only raise. The fast path must
+# reproduce it, not merely round-trip the forward model.
+def _reference_glove_angles(keypoints_m: np.ndarray, *, side: str = "right") -> np.ndarray:
+    points = np.asarray(keypoints_m, dtype=np.float64)
+    canonical = canonicalize_keypoints(points, side=side).reshape(-1, N_KEYPOINTS, 3)
+    out = np.empty((canonical.shape[0], N_GLOVE_ANGLES))
+    thumb_base = _thumb_base_rotation()
+    for i, digit in enumerate(DIGITS):
+        first = 1 + 4 * i
+        segments = np.diff(canonical[:, first : first + 4], axis=1)  # (N, 3 segments, 3)
+        if i == 0:
+            segments = _reference_unpronate(segments @ thumb_base)  # row vectors: (B.T d).T = d.T B
+        out[:, DIGIT_SLICES[digit]] = _reference_chain_angles(segments)
+    return out.reshape(*points.shape[:-2], N_GLOVE_ANGLES)
+
+
+def _reference_unpronate(segments: np.ndarray) -> np.ndarray:
+    axis = segments[:, 0] / np.linalg.norm(segments[:, 0], axis=-1, keepdims=True)
+    c, s = np.cos(-_THUMB_PRONATION_RAD), np.sin(-_THUMB_PRONATION_RAD)
+    out = segments.copy()
+    for k in (1, 2):
+        v = segments[:, k]
+        along = np.einsum("nc,nc->n", axis, v)[:, None] * axis
+        out[:, k] = v * c + np.cross(axis, v) * s + along * (1.0 - c)
+    return out
+
+
+def _reference_chain_angles(segments: np.ndarray) -> np.ndarray:
+    directions = segments / np.linalg.norm(segments, axis=-1, keepdims=True)
+    d0 = directions[:, 0]
+    from_first = np.stack([np.zeros(len(d0)), d0[:, 2], -d0[:, 1]], axis=-1)  # +-|cos f| y'
+    bend = np.cross(directions[:, :-1], directions[:, 1:]).sum(axis=1)  # ~ (sin t1 + sin t2) y'
+    bend[:, 0] = 0.0  # y' is perpendicular to the palm normal in the model
+    first_strength = np.linalg.norm(from_first, axis=-1)
+    bend_strength = np.linalg.norm(bend, axis=-1)
+    flip = (np.einsum("nc,nc->n", from_first, bend) < 0.0) & (bend_strength > first_strength)
+    from_first[flip] *= -1.0
+    axis = from_first * first_strength[:, None] + bend * bend_strength[:, None]
+    norm = np.linalg.norm(axis, axis=-1, keepdims=True)
+    axis = np.where(norm > 1e-12, axis / np.maximum(norm, 1e-300), np.array([0.0, 1.0, 0.0]))
+    spread = np.arctan2(-axis[:, 2], axis[:, 1])
+    spread_direction = np.stack([np.zeros_like(spread), np.sin(spread), np.cos(spread)], axis=-1)  # Rx(-s) e_z
+    flex = np.arctan2(d0[:, 0], np.einsum("nc,nc->n", d0, spread_direction))
+    planar = directions - np.einsum("nkc,nc->nk", directions, axis)[..., None] * axis[:, None, :]
+    u, v = planar[:, :-1], planar[:, 1:]
+    sine = np.einsum("nkc,nc->nk", np.cross(u, v), axis)
+    cosine = np.einsum("nkc,nkc->nk", u, v)
+    joints = np.arctan2(sine, cosine)
+    twin = np.abs(spread) > 0.5 * np.pi
+    spread = np.where(twin, spread - np.copysign(np.pi, spread), spread)
+    flex = np.where(twin, np.pi - flex, flex)
+    flex = np.where(flex > np.pi, flex - 2.0 * np.pi, flex)
+    joints = np.where(twin[:, None], -joints, joints)
+    return np.column_stack([spread, flex, joints])

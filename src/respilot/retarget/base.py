@@ -78,4 +78,4 @@ def glove_angles_of(frame: HandFrame) -> NDArray[np.float64]:
     from respilot.hands.human_inverse import glove_angles_from_keypoints
 
     assert frame.keypoints_palm_m is not None  # a HandFrame always carries one of the two
-    return glove_angles_from_keypoints(frame.keypoints_palm_m)
+    return glove_angles_from_keypoints(frame.keypoints_palm_m, canonical=True)
