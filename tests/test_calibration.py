@@ -10,25 +10,37 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from respilot.calibration.dataset import base_configurations, build_datasets
+from respilot.calibration.dataset import build_datasets
 from respilot.calibration.file import load_calibration, save_calibration
 from respilot.calibration.fit import calibrate
+from respilot.calibration.labels import base_labels
 from respilot.calibration.model import Calibration
 from respilot.calibration.operator import SyntheticOperator
 from respilot.calibration.poses import PoseLibrary, load_pose_library
 from respilot.calibration.recording import make_samples
 from respilot.cli import main
 from respilot.errors import CalibrationError, InvalidInputError, MissingInputError, UnknownNameError
+from respilot.factory import build_retargeter
 from respilot.frames import HandFrame
 from respilot.glove import HUMAN_RANGE_RAD
 from respilot.gp.representation import rows_from_angles
 from respilot.hands.robot import RobotHand
-from respilot.retarget import build_retargeter
+from respilot.retarget.base import Retargeter
 from respilot.retarget.hkvm import HKVMRetargeter
-from respilot.retarget.learned import GPRetargeter
-from respilot.retarget.residual import ResGPRetargeter
+from respilot.retarget.learned import LearnedRetargeter
+from respilot.retarget.residual import ResidualRetargeter
 
 FINGERS = ("thumb", "index", "middle", "ring")
+
+
+def resgp(hand: RobotHand, calibration: Calibration) -> Retargeter:
+    return build_retargeter("resgp", hand, calibration=calibration)
+
+
+def gp(hand: RobotHand, calibration: Calibration) -> Retargeter:
+    return build_retargeter("gp", hand, calibration=calibration)
+
+
 HUMAN_TIPS = {"thumb": 4, "index": 8, "middle": 12, "ring": 16}
 
 
@@ -123,9 +135,8 @@ def test_datasets_use_partial_labels_and_the_residual_definition(
     hand: RobotHand, library: PoseLibrary, operator: SyntheticOperator
 ) -> None:
     samples = operator.calibrate(library)
-    hkvm = HKVMRetargeter(hand)
-    datasets = build_datasets(samples, hkvm)
-    base = base_configurations(samples, hkvm)
+    base = base_labels(samples, HKVMRetargeter(hand)).q_rad
+    datasets = build_datasets(samples, base, hand)
     for finger in FINGERS:
         data = datasets[finger]
         assert data.pose_ids == tuple(p.id for p in library.poses_for(finger))
@@ -140,11 +151,11 @@ def test_datasets_use_partial_labels_and_the_residual_definition(
 
 # -------------------------------------------------------------------------------------- retargeters
 def test_res_gp_and_gp_reproduce_the_calibration_labels(hand: RobotHand, calibration: Calibration) -> None:
-    resgp, gp = ResGPRetargeter(hand, calibration), GPRetargeter(hand, calibration)
+    resgp_, gp_ = resgp(hand, calibration), gp(hand, calibration)
     worst_resgp, worst_gp = 0.0, 0.0
     for sample in calibration.samples:
-        resgp.reset()
-        q_resgp, q_gp = resgp.retarget(sample.frame()).q, gp.retarget(sample.frame()).q
+        resgp_.reset()
+        q_resgp, q_gp = resgp_.retarget(sample.frame()).q, gp_.retarget(sample.frame()).q
         for finger in sample.active_fingers:
             joints = hand.fingers[finger]
             worst_resgp = max(worst_resgp, float(np.abs(q_resgp[joints] - sample.robot_q_rad[joints]).max()))
@@ -154,10 +165,10 @@ def test_res_gp_and_gp_reproduce_the_calibration_labels(hand: RobotHand, calibra
 
 
 def test_res_gp_moves_hkvm_toward_the_labels(hand: RobotHand, calibration: Calibration) -> None:
-    resgp, hkvm = ResGPRetargeter(hand, calibration), HKVMRetargeter(hand)
+    resgp_, hkvm = resgp(hand, calibration), HKVMRetargeter(hand)
     sample = next(s for s in calibration.samples if s.pose_id == "thumb_palm_base")
     hkvm_error = np.abs(hkvm.retarget(sample.frame()).q[12:] - sample.robot_q_rad[12:]).max()
-    resgp_error = np.abs(resgp.retarget(sample.frame()).q[12:] - sample.robot_q_rad[12:]).max()
+    resgp_error = np.abs(resgp_.retarget(sample.frame()).q[12:] - sample.robot_q_rad[12:]).max()
     assert hkvm_error > 0.2 and resgp_error < 0.05  # HKVM cannot reach the base of the palm; Res-GP can
 
 
@@ -165,7 +176,7 @@ def test_res_gp_moves_hkvm_toward_the_labels(hand: RobotHand, calibration: Calib
 @given(fractions=st.lists(st.floats(-0.2, 1.2), min_size=20, max_size=20))
 def test_outputs_are_finite_and_within_limits(hand: RobotHand, calibration: Calibration, fractions: list[float]) -> None:
     angles = HUMAN_RANGE_RAD[:, 0] + np.array(fractions) * (HUMAN_RANGE_RAD[:, 1] - HUMAN_RANGE_RAD[:, 0])
-    for retargeter in (ResGPRetargeter(hand, calibration), GPRetargeter(hand, calibration)):
+    for retargeter in (resgp(hand, calibration), gp(hand, calibration)):
         q = retargeter.retarget(HandFrame(0.0, angles)).q
         assert np.isfinite(q).all() and (q >= hand.lower_rad).all() and (q <= hand.upper_rad).all()
 
@@ -174,8 +185,8 @@ def test_keypoint_only_frames_work_through_the_inverse_model(
     hand: RobotHand, calibration: Calibration, operator: SyntheticOperator
 ) -> None:
     sample = calibration.samples[5]
-    with_angles = ResGPRetargeter(hand, calibration).retarget(sample.frame()).q
-    keypoints_only = ResGPRetargeter(hand, calibration).retarget(HandFrame(0.0, keypoints_palm_m=sample.keypoints_palm_m)).q
+    with_angles = resgp(hand, calibration).retarget(sample.frame()).q
+    keypoints_only = resgp(hand, calibration).retarget(HandFrame(0.0, keypoints_palm_m=sample.keypoints_palm_m)).q
     np.testing.assert_allclose(keypoints_only, with_angles, atol=1e-9)
 
 
@@ -186,13 +197,15 @@ def test_the_file_alone_restores_an_identical_retargeter(tmp_path: Path, hand: R
     assert [p.name for p in tmp_path.iterdir()] == ["operator.json"]
     restored = load_calibration(path, hand=hand)
     assert restored.library_id == "allegro_right_v2" and restored.operator["name"] == "test-op"
-    original, again = ResGPRetargeter(hand, calibration), ResGPRetargeter(hand, restored)
+    original, again = resgp(hand, calibration), resgp(hand, restored)
     rng = np.random.default_rng(0)
     for k in range(20):
         angles = np.clip(calibration.samples[k].glove_angles_rad + rng.normal(scale=0.05, size=20), *HUMAN_RANGE_RAD.T)
         frame = HandFrame(0.01 * k, angles)
         np.testing.assert_array_equal(original.retarget(frame).q, again.retarget(frame).q)
-    direct_original, direct_again = GPRetargeter(hand, calibration), GPRetargeter(hand, restored)
+    save_calibration(restored, tmp_path / "again.json")
+    assert (tmp_path / "again.json").read_bytes() == path.read_bytes()  # the round trip is bit-identical
+    direct_original, direct_again = gp(hand, calibration), gp(hand, restored)
     frame = calibration.samples[0].frame()
     np.testing.assert_array_equal(direct_original.retarget(frame).q, direct_again.retarget(frame).q)
 
@@ -213,8 +226,8 @@ def test_bad_calibration_files(tmp_path: Path, hand: RobotHand, calibration: Cal
     tampered = dict(document, operator={"name": "someone else"})
     with pytest.raises(CalibrationError, match="checksum does not match"):
         load_calibration(write("tampered.json", json.dumps(tampered)))
-    with pytest.raises(CalibrationError, match="schema 2, newer than this respilot"):
-        load_calibration(write("newer.json", json.dumps(dict(document, schema=2))))
+    with pytest.raises(CalibrationError, match="schema 3, newer than this respilot"):
+        load_calibration(write("newer.json", json.dumps(dict(document, schema=3))))
     with pytest.raises(CalibrationError, match="not a respilot calibration file"):
         load_calibration(write("other.json", json.dumps({"hello": 1})))
     with pytest.raises(CalibrationError, match="does not exist"):
@@ -223,7 +236,7 @@ def test_bad_calibration_files(tmp_path: Path, hand: RobotHand, calibration: Cal
     with pytest.raises(CalibrationError, match="is for robot hand 'allegro_right'.*not 'allegro_left'"):
         load_calibration(path, hand=other_robot)
     with pytest.raises(CalibrationError, match="not 'allegro_left'"):
-        ResGPRetargeter(other_robot, calibration)
+        resgp(other_robot, calibration)
 
 
 # ----------------------------------------------------------------------------------------- bad data
@@ -246,8 +259,8 @@ def test_duplicate_poses_are_regularised(hand: RobotHand, library: PoseLibrary, 
     samples = operator.calibrate(library)
     doubled = samples + samples[:6]  # the same matches twice: a singular kernel matrix without the noise floor
     calibrated = calibrate(doubled, hand, library, operator={"name": "x"}, direct_gp=False)
-    assert all(np.isfinite(m.log_marginal_likelihood) for m in calibrated.residual.values())
-    q = ResGPRetargeter(hand, calibrated).retarget(samples[0].frame()).q
+    assert all(np.isfinite(m.log_marginal_likelihood) for m in calibrated.residual.models.values())
+    q = resgp(hand, calibrated).retarget(samples[0].frame()).q
     assert np.isfinite(q).all()
 
 
@@ -284,7 +297,7 @@ def test_calibrate_and_retarget_from_the_command_line(tmp_path: Path, capsys) ->
 def test_registry_loads_calibrations(tmp_path: Path, hand: RobotHand, calibration: Calibration) -> None:
     path = tmp_path / "c.json"
     save_calibration(calibration, path)
-    assert isinstance(build_retargeter("resgp", hand, calibration=path), ResGPRetargeter)
-    assert isinstance(build_retargeter("gp", hand, calibration=path), GPRetargeter)
+    assert isinstance(build_retargeter("resgp", hand, calibration=path), ResidualRetargeter)
+    assert isinstance(build_retargeter("gp", hand, calibration=path), LearnedRetargeter)
     with pytest.raises(MissingInputError, match="'gp' needs an operator calibration"):
         build_retargeter("gp", hand)

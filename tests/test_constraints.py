@@ -36,7 +36,7 @@ def assert_valid(hand: RobotHand, result: ConstraintResult, q_d: np.ndarray) -> 
     assert q.shape == (hand.n_joints,) and np.isfinite(q).all()
     assert (q >= hand.lower_rad).all() and (q <= hand.upper_rad).all()
     assert result.cost == pytest.approx(float((q - q_d) @ (q - q_d)), rel=1e-12, abs=1e-15)
-    assert np.isfinite(result.time_ms) and result.time_ms >= 0
+    assert np.isfinite(result.time_ms) and result.time_ms > 0.0  # the call was timed
 
 
 @pytest.fixture(scope="module")
@@ -270,8 +270,10 @@ def test_time_budget_and_evaluation_limit(allegro: RobotHand, pinches: dict[str,
     assert result.status is Status.TIMEOUT and "time budget" in result.message
     assert_valid(allegro, result, q_d)
     result = ConstraintProjector(allegro, ConstraintConfig(max_evals=2)).project(allegro.clip(q_d), ["index", "ring"])
-    assert result.status in (Status.MAX_EVALS, Status.INFEASIBLE, Status.CONVERGED)
-    assert np.isfinite(result.q).all() and (result.q >= allegro.lower_rad).all() and (result.q <= allegro.upper_rad).all()
+    # Two SLSQP evaluations cannot converge; the closest-feasible solve still reaches the constraints.
+    assert result.status is Status.MAX_EVALS and "the constraints are met" in result.message
+    assert result.residual_m <= ConstraintConfig().tolerance_m
+    assert_valid(allegro, result, allegro.clip(q_d))
 
 
 def test_non_finite_kinematics_hold_the_previous_output(

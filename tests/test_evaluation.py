@@ -3,17 +3,57 @@
 from __future__ import annotations
 
 import csv
+import json
+import struct
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
 
+from respilot import config, factory
+from respilot.config import load_config
 from respilot.evaluation.operators import hand_width_m, paper_operators
 from respilot.evaluation.report import markdown_tables, summary, table_rows, write_workspace_report
 from respilot.evaluation.sweep import workspace_sweep
-from respilot.evaluation.workspace_eval import evaluate_operator
+from respilot.evaluation.workspace_eval import LABELS, METHODS, build_method, evaluate_operator
+from respilot.frames import HandFrame
 from respilot.glove import HUMAN_RANGE_RAD
 from respilot.hands.robot import RobotHand
+from respilot.retarget.hkvm import HKVMRetargeter
+from respilot.retarget.joint import JointRetargeter
+from respilot.retarget.learned import LearnedRetargeter
+from respilot.retarget.residual import ResidualRetargeter
+
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+WORKSPACE_PNG_PX = (1200, 480)  # plot_workspace: 10 x 4 in at 120 dpi
+
+
+def png_size(path: Path) -> tuple[int, int]:
+    """(width, height) in pixels from a PNG's IHDR chunk."""
+    header = path.read_bytes()[:24]
+    assert header[:8] == PNG_MAGIC and header[12:16] == b"IHDR", path
+    width, height = struct.unpack(">II", header[16:24])
+    return width, height
+
+
+def qualitative_png_px(n_methods: int) -> tuple[int, int]:
+    """The qualitative figure's size: 1.9 in cells, the operator's column and one per method, four poses
+    plus a 0.6 in title, at 110 dpi."""
+    return round(1.9 * (1 + n_methods) * 110), round((1.9 * 4 + 0.6) * 110)
+
+
+def csv_rows(path: Path) -> list[dict[str, Any]]:
+    with path.open() as file:
+        return [
+            {
+                "operator": r["operator"],
+                "method": r["method"],
+                "joint_rad4": float(r["joint_rad4"]),
+                "fingertip_cm3": float(r["fingertip_cm3"]),
+            }
+            for r in csv.DictReader(file)
+        ]
 
 
 def test_five_operators_of_the_papers_sizes() -> None:
@@ -81,22 +121,81 @@ def test_tables_and_summary_by_hand(tmp_path: Path) -> None:
     text = markdown_tables(evaluations)
     assert "| Res-GP (ours) | 0.2300 | 1450.0 |" in text and "b: Joint exceeds Res-GP on joint_rad4" in text
     paths = write_workspace_report(evaluations, tmp_path)
+    assert [p.name for p in paths] == ["workspace.md", "workspace.csv", "workspace.json", "workspace.png"]
     with (tmp_path / "workspace.csv").open() as file:
-        reader = list(csv.DictReader(file))
-    assert list(reader[0]) == ["operator", "method", "joint_rad4", "fingertip_cm3"]
-    assert {r["operator"] for r in reader} == {"a", "b", "mean"}
-    assert all(p.exists() for p in paths)
+        assert file.readline().strip() == "operator,method,joint_rad4,fingertip_cm3"
+    assert csv_rows(tmp_path / "workspace.csv") == rows  # every value, exactly, in table order
+    assert (tmp_path / "workspace.md").read_text() == text
+    written = json.loads((tmp_path / "workspace.json").read_text())
+    assert written["evaluations"] == evaluations
+    assert written["summary"]["per_operator"]["mean"]["joint_rad4"]["resgp_over_hkvm"] == pytest.approx(0.23 / 0.20)
+    assert png_size(tmp_path / "workspace.png") == WORKSPACE_PNG_PX
 
 
-def test_one_operator_end_to_end() -> None:
+def test_the_evaluated_methods_are_the_configured_ones() -> None:
+    assert METHODS == tuple(config.METHODS) == factory.method_names()
+    assert METHODS == ("joint", "ik", "hkvm", "dexpilot", "nn", "gp", "resnn", "resgp")  # the paper's table order
+    assert set(LABELS) == set(METHODS) and LABELS["resgp"] == "Res-GP (ours)"
+
+
+@pytest.fixture(scope="module")
+def first_operator() -> tuple[RobotHand, dict[str, Any], dict[str, Any]]:
+    """The first paper operator evaluated on Joint, HKVM and Res-GP, with what the evaluation built."""
     hand = RobotHand.load("allegro_right")
-    evaluation = evaluate_operator(paper_operators()[0], hand, methods=("joint", "hkvm", "resgp"))
+    kept: dict[str, Any] = {}
+    evaluation = evaluate_operator(paper_operators()[0], hand, methods=("joint", "hkvm", "resgp"), keep=kept)
+    return hand, evaluation, kept
+
+
+def test_one_operator_end_to_end(first_operator: tuple[RobotHand, dict[str, Any], dict[str, Any]]) -> None:
+    _, evaluation, kept = first_operator
     results = evaluation["results"]
-    assert evaluation["frames"] >= 5000
+    assert evaluation["operator"] == "operator-0" and evaluation["frames"] >= 5000
+    assert evaluation["frames"] == len(kept["sweep"])
+    assert list(results) == ["joint", "hkvm", "resgp"]
     for method in ("joint", "hkvm", "resgp"):
         assert results[method]["joint_rad4"] > 0 and results[method]["fingertip_cm3"] > 0
+        assert sum(results[method]["fingertip_per_finger"].values()) == pytest.approx(results[method]["fingertip_cm3"])
     # Res-GP reaches more of the robot's fingertip space than its base retargeter on this operator
     assert results["resgp"]["fingertip_cm3"] > results["hkvm"]["fingertip_cm3"]
+
+
+def test_the_evaluation_builds_the_methods_through_the_factory(
+    first_operator: tuple[RobotHand, dict[str, Any], dict[str, Any]],
+) -> None:
+    hand, _, kept = first_operator
+    calibration, sweep, built = kept["calibration"], kept["sweep"], kept["retargeters"]
+    # calibrate_profile: the synthetic operator's matches with the shipped Res-GP settings
+    assert calibration.settings == load_config("resgp") and calibration.operator == {"name": "operator-0"}
+    assert calibration.direct is not None  # the GP baseline is fitted with it
+    resgp = built["resgp"]
+    assert isinstance(resgp, ResidualRetargeter) and isinstance(resgp.base, HKVMRetargeter)
+    assert resgp.residual is calibration.residual and resgp.anchoring is not None
+    assert isinstance(built["hkvm"], HKVMRetargeter) and built["hkvm"].config == load_config("hkvm")
+    # Joint maps the sweep's own range of motion onto the robot's joint range
+    joint = built["joint"]
+    assert isinstance(joint, JointRetargeter)
+    low = joint.retarget(HandFrame(0.0, sweep.min(axis=0))).q
+    high = joint.retarget(HandFrame(0.0, sweep.max(axis=0))).q
+    mapped = joint.robot_joints
+    direct = ~joint.reversed
+    np.testing.assert_allclose(low[mapped[direct]], hand.lower_rad[mapped[direct]], atol=1e-12)
+    np.testing.assert_allclose(high[mapped[direct]], hand.upper_rad[mapped[direct]], atol=1e-12)
+    np.testing.assert_allclose(low[mapped[~direct]], hand.upper_rad[mapped[~direct]], atol=1e-12)
+    gp = build_method("gp", hand, calibration, sweep)
+    assert isinstance(gp, LearnedRetargeter) and gp.model is calibration.direct
+
+
+def test_build_method_trains_the_neural_baselines_for_the_given_epochs(
+    first_operator: tuple[RobotHand, dict[str, Any], dict[str, Any]],
+) -> None:
+    pytest.importorskip("torch")
+    hand, _, kept = first_operator
+    for method in ("nn", "resnn"):
+        retargeter = build_method(method, hand, kept["calibration"], kept["sweep"], nn_epochs=3)
+        assert retargeter.name == method
+        assert {t.epochs for t in retargeter.training.values()} == {3}
+        assert retargeter.config.network.drop_epoch == 1  # with_epochs: the learning-rate step at 40 %
 
 
 def test_qualitative_figure(tmp_path: Path) -> None:
@@ -111,8 +210,9 @@ def test_qualitative_figure(tmp_path: Path) -> None:
     near = profile.operator.hand.keypoints(qualitative_poses(profile)[0][1])
     assert np.linalg.norm(near[4] - near[8]) < 0.015  # it is a pinch
     path = render_qualitative(tmp_path / "q.png", profile=profile, methods=("hkvm", "resgp"))
+    assert png_size(path) == qualitative_png_px(2)
     pixels = imread(path)
-    assert pixels.shape[1] > pixels.shape[0] * 0.5 and pixels[..., :3].std() > 0.05
+    assert pixels.shape[:2] == qualitative_png_px(2)[::-1] and pixels[..., :3].std() > 0.05
 
 
 def test_demo_writes_a_report(tmp_path: Path, capsys) -> None:
@@ -120,19 +220,35 @@ def test_demo_writes_a_report(tmp_path: Path, capsys) -> None:
 
     out = tmp_path / "demo"
     assert main(["demo", "--out", str(out), "--methods", "hkvm", "resgp", "--frames", "120"]) == 0
-    for name in (
-        "README.md",
-        "workspace.md",
-        "workspace.csv",
-        "workspace.png",
-        "qualitative.png",
-        "bench.json",
-        "bench_pipeline.png",
-        "calibration.json",
-    ):
-        assert (out / name).exists(), name
+    from respilot.bench.runner import BENCHMARKS
+    from respilot.calibration.file import load_calibration
+
+    assert sorted(p.name for p in out.iterdir()) == sorted(
+        [
+            "README.md",
+            "bench.json",
+            "bench_pipeline.png",
+            "calibration.json",
+            "qualitative.png",
+            "workspace.csv",
+            "workspace.json",
+            "workspace.md",
+            "workspace.png",
+        ]
+    )
+    written = json.loads((out / "workspace.json").read_text())
+    (evaluation,) = written["evaluations"]
+    assert evaluation["operator"] == paper_operators()[2].name and list(evaluation["results"]) == ["hkvm", "resgp"]
+    assert csv_rows(out / "workspace.csv") == table_rows(written["evaluations"])  # the plotted values, as evaluated
     report = (out / "README.md").read_text()
-    assert "Table 2" in report and "Res-GP / HKVM" in report and "pipeline_index" in report
+    assert (out / "workspace.md").read_text() in report and "Res-GP / HKVM" in report and "pipeline_index" in report
+    assert f"{evaluation['results']['resgp']['fingertip_cm3']:.1f}" in report
+    bench = json.loads((out / "bench.json").read_text())
+    assert list(bench["results"]) == list(BENCHMARKS) and bench["trajectory"]["n_frames"] == 120
+    calibration = load_calibration(out / "calibration.json")
+    assert calibration.settings == load_config("resgp") and calibration.operator == {"name": evaluation["operator"]}
+    assert png_size(out / "workspace.png") == WORKSPACE_PNG_PX
+    assert png_size(out / "qualitative.png") == qualitative_png_px(2)
     assert "demo report" in capsys.readouterr().out
 
 
@@ -197,20 +313,20 @@ def test_evaluate_workspace_cli_on_recordings(tmp_path: Path, capsys) -> None:
     assert "only 20 usable frames" in capsys.readouterr().err
 
 
-def test_evaluate_qualitative_cli(tmp_path: Path) -> None:
+def test_evaluate_qualitative_cli(tmp_path: Path, capsys) -> None:
     pytest.importorskip("matplotlib")
     from respilot.cli import main
 
     out = tmp_path / "q.png"
     assert main(["evaluate", "qualitative", "--out", str(out), "--methods", "hkvm", "resgp"]) == 0
-    assert out.stat().st_size > 10_000
+    assert png_size(out) == qualitative_png_px(2)  # the operator's column and the two methods'
+    assert f"wrote {out}" in capsys.readouterr().out
+    assert [p.name for p in tmp_path.iterdir()] == ["q.png"]  # written atomically
 
 
 def test_evaluate_cli_rejects_bad_arguments(capsys) -> None:
-    from respilot.cli import EVALUATED_METHODS, main
-    from respilot.evaluation.workspace_eval import METHODS
+    from respilot.cli import main
 
-    assert EVALUATED_METHODS == METHODS
     for argv in (["--operators", "0"], ["--operators", "6"], ["--methods", "hkvm", "dexpiolt"]):
         with pytest.raises(SystemExit) as exit_info:
             main(["evaluate", "workspace", *argv])

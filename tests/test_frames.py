@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -68,8 +70,10 @@ def test_bad_glove_angles(angles: np.ndarray, error: type, message: str) -> None
 
 
 def test_angles_a_little_outside_the_textbook_range_are_accepted() -> None:
-    angles = HUMAN_RANGE_RAD[:, 1] + 0.3
-    HandFrame(0.0, angles)
+    for angles in (HUMAN_RANGE_RAD[:, 1] + 0.3, HUMAN_RANGE_RAD[:, 0] - 0.3):
+        frame = HandFrame(0.0, angles)
+        assert frame.glove_angles_rad is not None
+        np.testing.assert_array_equal(frame.glove_angles_rad, angles)  # accepted unchanged, not clipped
 
 
 def test_bad_keypoints(rng: np.random.Generator, human: HumanHand) -> None:
@@ -111,7 +115,7 @@ def test_a_method_that_needs_angles_says_so(human: HumanHand) -> None:
     np.testing.assert_array_equal(require_glove_angles(HandFrame(0.0, np.zeros(20)), "joint"), np.zeros(20))
 
 
-def test_keypoints_in_the_wrong_unit_are_named(human: HumanHand, tmp_path) -> None:
+def test_keypoints_in_the_wrong_unit_are_named(human: HumanHand, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     keypoints = human.keypoints(np.zeros(20))
     HandFrame.from_keypoints(keypoints * (0.13 / 0.19))  # a 13 cm child's hand is still a hand
     for scale, hint in ((1000.0, "millimetres"), (100.0, "centimetres"), (0.1, "2-30 cm")):
@@ -126,3 +130,6 @@ def test_keypoints_in_the_wrong_unit_are_named(human: HumanHand, tmp_path) -> No
     session = tmp_path / "mm.npz"
     np.savez(session, keypoints=np.repeat(keypoints[None] * 1000.0, 3, axis=0))
     assert main(["retarget", str(session), "--out", str(tmp_path / "q.npz"), "--no-progress"]) == 2
+    error = capsys.readouterr().err
+    assert "frame 0" in error and "millimetres" in error, error
+    assert not (tmp_path / "q.npz").exists()

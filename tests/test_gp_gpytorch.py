@@ -1,4 +1,5 @@
-"""Cross-check of the numpy ICM GP (``respilot.gp.icm``) against the same model built in GPyTorch.
+"""Cross-check of the numpy ICM GP (``respilot.gp.icm``, and the fused per-finger residual of
+``respilot.residual.gp`` built on it) against the same model built in GPyTorch.
 
 Our model: vec(Y) stacked task-major has covariance K_t kron K_sigma, K_sigma = K + sigma^2 I. GPyTorch's
 ``MultitaskKernel`` gives K_data kron K_task on point-major (interleaved) targets, i.e. the same Gaussian
@@ -16,8 +17,10 @@ from collections.abc import Iterator
 import numpy as np
 import pytest
 
+from respilot.glove import DIGIT_SLICES, N_GLOVE_ANGLES
 from respilot.gp import IcmGP, IcmParameters, angle_kernel
 from respilot.gp.icm import NOISE_VARIANCE_FLOOR, log_marginal_likelihood
+from respilot.residual.gp import FingerGP, GPResidual
 
 torch = pytest.importorskip("torch")
 gpytorch = pytest.importorskip("gpytorch")
@@ -200,3 +203,21 @@ def test_analytic_gradient_matches_autograd_along_a_gpytorch_adam_run() -> None:
     final, _ = log_marginal_likelihood(our_gradient_point(model).to_vector(), x, y)
     start, _ = log_marginal_likelihood(params.to_vector(), x, y)
     assert final > start
+
+
+def test_the_fused_finger_residual_matches_gpytorch() -> None:
+    # The per-frame path of Res-GP (GPResidual: all fingers' means in one padded evaluation, read as V rows)
+    # against GPyTorch's posterior mean of the same model, here as the thumb's residual (4 joints, T = 8).
+    x, y, params, x_new = problem()
+    residual = GPResidual({"thumb": FingerGP("thumb", x, y, params, 0.0, "lbfgs", 0.0)})
+    model, likelihood = gpytorch_model(x, y, params)
+    model.eval()
+    likelihood.eval()
+    with torch.no_grad():
+        theirs = model(torch.from_numpy(x_new)).mean.numpy()  # (m, T)
+    for point, expected in zip(x_new, theirs, strict=True):
+        glove = np.zeros(N_GLOVE_ANGLES)
+        glove[DIGIT_SLICES["thumb"]] = point
+        rows = residual.predict(glove)
+        assert rows.shape == (N_TASKS // 2, 2)
+        assert relative(rows.reshape(-1), expected) < RTOL

@@ -2,14 +2,16 @@
 
 from __future__ import annotations
 
+import contextlib
+
 import numpy as np
 import pytest
 
-from respilot.bench.trajectory import pinch_pose
 from respilot.errors import InvalidInputError
 from respilot.frames import KEYPOINT_NAMES, canonicalize_keypoints
-from respilot.glove import GLOVE_CHANNELS, HUMAN_RANGE_RAD
+from respilot.glove import DIGIT_SLICES, GLOVE_CHANNELS, HUMAN_RANGE_RAD
 from respilot.hands.human import HumanHand
+from respilot.hands.human_poses import RELAXED, pinch_pose
 
 CHAINS = {
     "thumb": [1, 2, 3, 4],
@@ -95,6 +97,26 @@ def test_the_thumb_can_pinch_every_finger(finger: str, tip: int) -> None:
     for size in ((0.17, 0.08), (0.19, 0.085), (0.205, 0.09)):
         keypoints = HumanHand(*size).keypoints(pinch_pose(finger, *size))
         assert np.linalg.norm(keypoints[4] - keypoints[tip]) < 0.002
+
+
+@pytest.mark.parametrize("finger", ["index", "middle", "ring", "pinky"])
+def test_a_pinch_moves_only_the_thumb_and_the_pinching_finger(finger: str) -> None:
+    pose = pinch_pose(finger)
+    moved = set(np.flatnonzero(np.abs(pose - RELAXED) > 1e-9).tolist())
+    thumb, digit = set(range(*DIGIT_SLICES["thumb"].indices(20))), set(range(*DIGIT_SLICES[finger].indices(20)))
+    assert moved <= thumb | digit and moved & thumb and moved & digit, sorted(moved)
+    assert (pose >= HUMAN_RANGE_RAD[:, 0]).all() and (pose <= HUMAN_RANGE_RAD[:, 1]).all()
+
+
+def test_a_pinch_pose_cannot_be_changed_by_its_caller() -> None:
+    pose = pinch_pose("ring")
+    original = pose.copy()
+    try:
+        with contextlib.suppress(ValueError):  # a read-only pose refusing the change is a fine answer
+            pose[0] += 1.0
+        np.testing.assert_array_equal(pinch_pose("ring"), original)
+    finally:
+        pinch_pose.cache_clear()  # never leave a changed pose behind for other tests
 
 
 def test_a_flexed_thumb_crosses_the_palm() -> None:

@@ -5,12 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from respilot.bench import trajectory
 from respilot.errors import InvalidInputError
 from respilot.frames import N_KEYPOINTS, HandFrame, canonicalize_keypoints
 from respilot.glove import DIGIT_SLICES, DIGITS, GLOVE_CHANNELS, HUMAN_RANGE_RAD, N_GLOVE_ANGLES
 from respilot.hands.human import _THUMB_PRONATION_RAD, HumanHand, _thumb_base_rotation
 from respilot.hands.human_inverse import glove_angles_from_keypoints
+from respilot.hands.human_poses import FIST
 from respilot.retarget.base import glove_angles_of
 
 from .conftest import random_rotation
@@ -145,8 +145,6 @@ def test_bad_input_is_rejected() -> None:
 
 
 def test_a_noisy_fist_keeps_its_spread_and_flexion() -> None:
-    from respilot.bench.trajectory import FIST
-
     hand = HumanHand()
     rng = np.random.default_rng(7)
     clean = hand.keypoints(FIST)
@@ -179,8 +177,8 @@ def test_a_table_top_is_read_with_a_human_spread() -> None:
 
 def fist_angles(rng: np.random.Generator, n: int) -> np.ndarray:
     """The benchmark's fist and curled hands around it, fingers flexed past the gimbal point at the MCP."""
-    angles = trajectory.FIST + np.deg2rad(rng.uniform(-10.0, 10.0, size=(n, 20)))
-    angles[0] = trajectory.FIST
+    angles = FIST + np.deg2rad(rng.uniform(-10.0, 10.0, size=(n, 20)))
+    angles[0] = FIST
     return angles
 
 

@@ -2,26 +2,30 @@
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 
+import msgspec
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from respilot.config import HumanHandSize, IKConfig, IKNewtonOptions, config_to_dict, convert_config, load_config
 from respilot.errors import ConfigError, UnknownNameError
+from respilot.factory import build_retargeter
 from respilot.frames import HandFrame, keypoint_index
 from respilot.glove import HUMAN_RANGE_RAD
 from respilot.hands.human import HumanHand
+from respilot.hands.human_poses import FIST, OPEN, RELAXED
 from respilot.hands.robot import RobotHand
-from respilot.retarget import Status
-from respilot.retarget.ik import IKConfig, IKNewtonOptions, IKObjective, IKRetargeter
+from respilot.retarget import Status, WarmStartedRetargeter
+from respilot.retarget.ik import IKObjective, IKRetargeter
 
 from .test_robot_hand import pincer  # noqa: F401  (fixture)
 
-RELAXED = np.deg2rad(np.r_[10, 5, 15, 10, np.tile([0, 20, 25, 15], 4)])
-
 ORIGIN = (0.0, 0.0, 0.0)  # the human wrist at the palm origin: robot tips can be used as human tips directly
+BENT = np.deg2rad(np.r_[20, 10, 30, 20, np.tile([5, 60, 60, 40], 4)])
 
 
 def middle_range(hand: RobotHand, rng: np.random.Generator, share: float = 0.6) -> np.ndarray:
@@ -40,6 +44,10 @@ def robot_tip_frame(retargeter: IKRetargeter, human: HumanHand, q: np.ndarray, t
 
 def tip_errors(retargeter: IKRetargeter, q: np.ndarray, tips: np.ndarray) -> np.ndarray:
     return np.linalg.norm(retargeter.hand.keypoint_positions(q)[retargeter.objective.tip_rows] - tips, axis=1)
+
+
+def tip_error_sq(retargeter: IKRetargeter, q: np.ndarray, tips: np.ndarray) -> float:
+    return float(np.sum(tip_errors(retargeter, q, tips) ** 2))
 
 
 @pytest.mark.parametrize("fingers", [("index", "middle", "ring", "thumb"), ("thumb",)])
@@ -94,9 +102,9 @@ def test_a_held_pose_converges_to_the_exact_tips(allegro: RobotHand, human: Huma
 def test_unreachable_targets_give_the_closest_tip(allegro: RobotHand, human: HumanHand, rng: np.random.Generator) -> None:
     # the open human hand in the palm frame as is: every fingertip lies beyond the robot's reach
     retargeter = IKRetargeter(allegro, IKConfig(time_budget_ms=None, human_origin_m=ORIGIN))
-    frame = HandFrame(0.0, np.deg2rad(np.r_[15, -10, 0, 0, np.tile([0, 0, 5, 0], 4)]))
+    frame = HandFrame(0.0, OPEN)
     tips = retargeter.human_tips(frame)
-    start = retargeter.retarget(HandFrame(0.0, np.deg2rad(np.r_[-5, 30, 50, 45, np.tile([0, 85, 95, 60], 4)]))).q  # a fist
+    start = retargeter.retarget(HandFrame(0.0, FIST)).q
     for _ in range(5):  # a held pose: the proximal regulariser's lag dies out
         result = retargeter.retarget(frame)
     allegro.check_configuration(result.q)
@@ -126,103 +134,169 @@ def test_separate_solves_agree_with_the_joint_solve(allegro: RobotHand, human: H
 
 
 def test_angle_only_frames_match_keypoint_frames(allegro: RobotHand) -> None:
-    angles = np.deg2rad(np.r_[20, 10, 30, 20, np.tile([5, 60, 60, 40], 4)])
-    config = IKConfig(human_hand_length_m=0.17, human_hand_breadth_m=0.08, human_origin_m=ORIGIN)
-    by_angles = IKRetargeter(allegro, config).retarget(HandFrame(0.0, angles))
-    by_keypoints = IKRetargeter(allegro, config).retarget(
-        HandFrame(0.0, keypoints_palm_m=HumanHand(0.17, 0.08).keypoints(angles))
-    )
+    config = IKConfig(human_hand=HumanHandSize(length_m=0.17, breadth_m=0.08), human_origin_m=ORIGIN, time_budget_ms=None)
+    by_angles = IKRetargeter(allegro, config).retarget(HandFrame(0.0, BENT))
+    by_keypoints = IKRetargeter(allegro, config).retarget(HandFrame(0.0, keypoints_palm_m=HumanHand(0.17, 0.08).keypoints(BENT)))
     assert by_angles.status is Status.CONVERGED
     np.testing.assert_allclose(by_angles.q, by_keypoints.q, atol=1e-12)
+    # the settings' hand size is the one used: the default-size hand gives other tips
+    default = IKRetargeter(allegro, msgspec.structs.replace(config, human_hand=HumanHandSize())).retarget(HandFrame(0.0, BENT))
+    assert np.abs(default.q - by_angles.q).max() > 1e-3
     # keypoints win when a frame has both
-    keypoints = HumanHand().keypoints(angles)
-    frame = HandFrame(0.0, angles, keypoints)
+    keypoints = HumanHand().keypoints(BENT)
+    frame = HandFrame(0.0, BENT, keypoints)
     np.testing.assert_allclose(IKRetargeter(allegro, config).human_tips(frame), keypoints[[8, 12, 16, 4]])
 
 
 @settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
-@given(fractions=st.lists(st.floats(-0.2, 1.2), min_size=20, max_size=20), origin_z=st.sampled_from([0.0, -0.095]))
-def test_outputs_are_finite_and_within_limits(allegro: RobotHand, fractions: list[float], origin_z: float) -> None:
+@given(
+    fractions=st.lists(st.floats(-0.2, 1.2), min_size=20, max_size=20),
+    origin_z=st.sampled_from([0.0, -0.095]),
+    separate=st.booleans(),
+)
+def test_outputs_are_finite_within_limits_and_costed_at_the_output(
+    allegro: RobotHand, fractions: list[float], origin_z: float, separate: bool
+) -> None:
     low, high = HUMAN_RANGE_RAD[:, 0], HUMAN_RANGE_RAD[:, 1]
     angles = low + np.array(fractions) * (high - low)  # up to 20 % outside the human range
-    retargeter = IKRetargeter(allegro, IKConfig(human_origin_m=(0.0, 0.0, origin_z)))
+    config = IKConfig(human_origin_m=(0.0, 0.0, origin_z), time_budget_ms=None, separate_solves=separate)
+    retargeter = IKRetargeter(allegro, config)
     for k in range(3):
-        result = retargeter.retarget(HandFrame(float(k), angles * (1 - 0.2 * k)))
+        frame = HandFrame(float(k), angles * (1 - 0.2 * k))
+        result = retargeter.retarget(frame)
         assert np.isfinite(result.q).all()
         assert (result.q >= allegro.lower_rad).all() and (result.q <= allegro.upper_rad).all()
-        assert np.isfinite(result.cost) and result.cost >= 0 and result.n_evals >= 1 and result.time_ms >= 0
+        # no budget and finite inputs: the solver stops by its own rules, never held, never out of time
+        assert result.status in (Status.CONVERGED, Status.MAX_EVALS), result
+        # the cost is the summed squared tip error of the output, without the regulariser
+        assert result.cost == pytest.approx(tip_error_sq(retargeter, result.q, retargeter.human_tips(frame)), rel=1e-9, abs=1e-15)
+        np.testing.assert_array_equal(retargeter.previous_q, result.q)
 
 
 def test_warm_start_needs_fewer_evaluations(allegro: RobotHand, human: HumanHand) -> None:
-    retargeter = IKRetargeter(allegro, IKConfig(human_origin_m=(0.0, 0.0, -0.095)))
+    retargeter = IKRetargeter(allegro, IKConfig(human_origin_m=(0.0, 0.0, -0.095), time_budget_ms=None))
+    rest = allegro.clip(np.zeros(16))
     base = np.deg2rad(np.r_[10, 5, 20, 10, np.tile([0, 30, 30, 20], 4)])
     warm_evals, cold_evals = [], []
     for k in range(10):
         angles = base + np.deg2rad(0.5 * k)
         warm = retargeter.retarget(HandFrame(0.01 * k, angles))
-        cold = retargeter.solve(retargeter.human_tips(HandFrame(0.01 * k, angles)), retargeter._initial_q)
+        cold = retargeter.solve(retargeter.human_tips(HandFrame(0.01 * k, angles)), rest)
         if k:
             warm_evals.append(warm.n_evals)
             cold_evals.append(cold.n_evals)
     assert np.mean(warm_evals) < 0.6 * np.mean(cold_evals)
 
 
+def test_the_first_frame_equals_a_solve_from_the_rest_configuration(allegro: RobotHand) -> None:
+    retargeter = IKRetargeter(allegro, IKConfig(time_budget_ms=None))
+    frame = HandFrame(0.0, BENT)
+    reference = retargeter.solve(retargeter.human_tips(frame), allegro.clip(np.zeros(16)))
+    result = retargeter.retarget(frame)
+    np.testing.assert_array_equal(result.q, reference.x)
+    assert (result.cost, result.n_evals, result.status) == (reference.value, reference.n_evals, reference.status)
+    assert result.residual_ms == 0.0
+
+
 @pytest.mark.parametrize("separate", [False, True])
-def test_a_non_finite_objective_holds_the_previous_output(allegro: RobotHand, separate: bool) -> None:
-    retargeter = IKRetargeter(allegro, IKConfig(separate_solves=separate, human_origin_m=ORIGIN))
+def test_a_non_finite_objective_holds_the_previous_output(
+    allegro: RobotHand, separate: bool, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    retargeter = IKRetargeter(allegro, IKConfig(separate_solves=separate, human_origin_m=ORIGIN, time_budget_ms=None))
     first = retargeter.retarget(HandFrame(0.0, RELAXED))
 
     def broken(x: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
         return float("nan"), np.full(x.shape, np.nan), np.full((x.size, x.size), np.nan)
 
-    retargeter.objective.value_gradient_hessian = broken  # type: ignore[method-assign]
-    retargeter._finger_objectives[0].value_gradient_hessian = broken  # type: ignore[method-assign]
-    held = retargeter.retarget(HandFrame(0.01, np.zeros(20)))
+    monkeypatch.setattr(retargeter.objective, "value_gradient_hessian", broken)
+    monkeypatch.setattr(retargeter._finger_objectives[0], "value_gradient_hessian", broken)
+    frame = HandFrame(0.01, np.zeros(20))
+    held = retargeter.retarget(frame)
     assert held.status is Status.HELD and "not finite" in held.message
     if separate:  # only the broken finger holds; the others follow the new frame
         finger = retargeter.hand.fingers[retargeter.fingers[0]]
         np.testing.assert_array_equal(held.q[finger], first.q[finger])
+        assert retargeter.fingers[0] in held.message
         assert not np.allclose(held.q, first.q)
     else:
         np.testing.assert_array_equal(held.q, first.q)
-    assert np.isfinite(held.cost)
+    # the cost is still the tip error of what is output
+    assert held.cost == pytest.approx(tip_error_sq(retargeter, held.q, retargeter.human_tips(frame)), rel=1e-9)
 
 
-def test_time_budget_stops_the_solver_safely(allegro: RobotHand) -> None:
-    retargeter = IKRetargeter(allegro, IKConfig(time_budget_ms=1e-9))
-    result = retargeter.retarget(HandFrame(0.0, np.deg2rad(np.r_[20, 10, 30, 20, np.tile([5, 60, 60, 40], 4)])))
-    assert result.status is Status.TIMEOUT and result.n_evals == 1
-    allegro.check_configuration(result.q)
+@pytest.mark.parametrize("separate", [False, True])
+def test_a_spent_budget_stops_the_solver_at_its_start(allegro: RobotHand, separate: bool) -> None:
+    retargeter = IKRetargeter(allegro, IKConfig(separate_solves=separate))  # 100 ms counted from a second ago
+    tips = retargeter.human_tips(HandFrame(0.0, BENT))
+    q_init = (allegro.lower_rad + allegro.upper_rad) / 2
+    report = retargeter.solve(tips, q_init, start_s=time.perf_counter() - 1.0)
+    assert report.status is Status.TIMEOUT and "time budget used up" in report.message
+    assert report.n_evals == (len(retargeter.fingers) if separate else 1)
+    np.testing.assert_array_equal(report.x, q_init)
+    assert report.value == pytest.approx(tip_error_sq(retargeter, q_init, tips), rel=1e-12)
+    allegro.check_configuration(report.x)
+
+
+def test_non_finite_target_tips_hold_the_start(allegro: RobotHand) -> None:
+    retargeter = IKRetargeter(allegro, IKConfig(time_budget_ms=None))
+    q_init = (allegro.lower_rad + allegro.upper_rad) / 2
+    report = retargeter.solve(np.full((4, 3), np.nan), q_init)
+    assert report.status is Status.HELD and report.message == "target tips are not finite" and report.n_evals == 0
+    np.testing.assert_array_equal(report.x, q_init)
 
 
 def test_reset_restarts_from_the_initial_configuration(allegro: RobotHand) -> None:
-    retargeter = IKRetargeter(allegro)
-    frame = HandFrame(0.0, np.deg2rad(np.r_[20, 10, 30, 20, np.tile([5, 60, 60, 40], 4)]))
+    retargeter = IKRetargeter(allegro, IKConfig(time_budget_ms=None))
+    frame = HandFrame(0.0, BENT)
     first = retargeter.retarget(frame)
     retargeter.retarget(HandFrame(0.01, np.zeros(20)))
     retargeter.reset()
+    np.testing.assert_array_equal(retargeter.previous_q, allegro.clip(np.zeros(16)))
     np.testing.assert_allclose(retargeter.retarget(frame).q, first.q)
 
 
-def test_regularize_toward_zero_biases_toward_the_open_hand(allegro: RobotHand, human: HumanHand) -> None:
-    frame = HandFrame(0.0, np.deg2rad(np.r_[20, 10, 30, 20, np.tile([5, 60, 60, 40], 4)]))
-    toward_zero = IKRetargeter(allegro, IKConfig(regularize_toward="zero", regularization=1e-3))
-    toward_previous = IKRetargeter(allegro, IKConfig(regularization=1e-3))
+def test_regularize_toward_zero_biases_toward_the_open_hand(allegro: RobotHand) -> None:
+    frame = HandFrame(0.0, BENT)
+    toward_zero = IKRetargeter(allegro, IKConfig(regularize_toward="zero", regularization=1e-3, time_budget_ms=None))
+    toward_previous = IKRetargeter(allegro, IKConfig(regularization=1e-3, time_budget_ms=None))
     for _ in range(5):
         a, b = toward_zero.retarget(frame), toward_previous.retarget(frame)
     assert np.linalg.norm(a.q) < np.linalg.norm(b.q) and a.cost > b.cost
 
 
-def test_presets(tmp_path: Path) -> None:
-    config = IKConfig.from_preset("ik")
-    assert config == IKConfig()
-    assert IKConfig.from_dict(config.to_dict()) == config
+def test_solve_from_is_stateless_and_restart_at_sets_the_warm_start(allegro: RobotHand) -> None:
+    retargeter = IKRetargeter(allegro, IKConfig(time_budget_ms=None))
+    assert isinstance(retargeter, WarmStartedRetargeter)
+    first = retargeter.retarget(HandFrame(0.0, RELAXED))
+    frame = HandFrame(0.01, BENT)
+    tips = retargeter.human_tips(frame)
+    q_init = (allegro.lower_rad + allegro.upper_rad) / 2
+    result = retargeter.solve_from(frame, q_init + 10.0)  # clipped into the limits first
+    reference = retargeter.solve(tips, allegro.clip(q_init + 10.0))
+    np.testing.assert_array_equal(result.q, reference.x)
+    assert (result.cost, result.status, result.n_evals) == (reference.value, reference.status, reference.n_evals)
+    assert result.cost == pytest.approx(tip_error_sq(retargeter, result.q, tips), rel=1e-9)
+    np.testing.assert_array_equal(retargeter.previous_q, first.q)  # untouched
+    np.testing.assert_array_equal(retargeter.retarget(frame).q, retargeter.solve(tips, first.q).x)
+    retargeter.restart_at(q_init + 10.0)
+    np.testing.assert_array_equal(retargeter.previous_q, allegro.clip(q_init + 10.0))
+    np.testing.assert_array_equal(retargeter.retarget(frame).q, reference.x)
+
+
+def test_presets(tmp_path: Path, allegro: RobotHand) -> None:
+    config = load_config("ik")
+    assert config == msgspec.structs.replace(IKConfig(), hand="allegro_right")
+    assert convert_config(config_to_dict(config)) == config
     assert (config.regularization, config.regularize_toward, config.human_origin_m) == (1e-4, "previous", None)
+    assert (config.time_budget_ms, config.separate_solves, config.newton) == (100.0, False, IKNewtonOptions())
+    assert (config.newton.decrease_tol, config.newton.gradient_tol, config.newton.max_evals) == (1e-12, 1e-10, 30)
+    built = build_retargeter("ik", allegro)
+    assert isinstance(built, IKRetargeter) and built.config == config
     path = tmp_path / "mine.yaml"
     path.write_text(
         "method: ik\nregularization: 1.0e-5\nnewton: {max_evals: 10}\ntime_budget_ms: null\nhuman_origin_m: [0, 0, -0.095]\n"
     )
-    mine = IKConfig.from_yaml(path)
+    mine = load_config(path, expect=IKConfig)
     assert (mine.regularization, mine.newton, mine.time_budget_ms, mine.human_origin_m) == (
         1e-5,
         IKNewtonOptions(max_evals=10),
@@ -230,18 +304,20 @@ def test_presets(tmp_path: Path) -> None:
         (0.0, 0.0, -0.095),
     )
     for text, message in [
-        ("method: ik\nregularization: -1\n", "regularization must be >= 0"),
-        ("method: ik\nregularize_toward: rest\n", "regularize_toward must be one of"),
-        ("method: ik\nregularisation: 1.0e-4\n", r"unknown keys \['regularisation'\]"),
-        ("method: ik\nnewton: {max_iters: 3}\n", r"unknown keys \['max_iters'\]"),
-        ("method: ik\nhuman_origin_m: [0, 0]\n", r"human_origin_m must be \[x, y, z\]"),
-        ("method: hkvm\n", "for method 'hkvm'"),
+        ("method: ik\nregularization: -1\n", "Expected `float` >= 0.0 - at regularization"),
+        ("method: ik\nregularize_toward: rest\n", "Invalid enum value 'rest' - at regularize_toward"),
+        ("method: ik\nregularisation: 1.0e-4\n", "unknown field `regularisation`"),
+        ("method: ik\nnewton: {max_iters: 3}\n", "unknown field `max_iters` - at newton"),
+        ("method: ik\nhuman_origin_m: [0, 0]\n", "Expected `array` of length 3, got 2 - at human_origin_m"),
+        ("method: hkvm\n", "for method 'hkvm', not 'ik'"),
     ]:
         path.write_text(text)
         with pytest.raises(ConfigError, match=message):
-            IKConfig.from_yaml(path)
+            load_config(path, expect=IKConfig)
     with pytest.raises(UnknownNameError, match="unknown preset 'ik_fast'"):
-        IKConfig.from_preset("ik_fast")
+        load_config("ik_fast")
+    with pytest.raises(ConfigError, match="ik settings: Expected `float` >= 0.0 - at regularization"):
+        IKRetargeter(allegro, IKConfig(regularization=-1.0))
 
 
 def test_ik_runs_on_any_hand(pincer: RobotHand) -> None:  # noqa: F811
@@ -259,5 +335,7 @@ def test_palms_are_aligned_wrist_to_wrist_by_default(allegro: RobotHand) -> None
     angles = np.deg2rad(np.r_[10, 5, 20, 10, [0, 30, 30, 20] * 4])
     keypoints = HumanHand().keypoints(angles)
     frame = HandFrame(0.0, angles, keypoints)
-    tips = IKRetargeter(allegro).human_tips(frame)
-    np.testing.assert_allclose(tips, keypoints[[8, 12, 16, 4]] + [0.0, 0.0, -0.095])
+    retargeter = IKRetargeter(allegro)
+    wrist = allegro.keypoint_positions(allegro.clip(np.zeros(16)))[allegro.keypoint_index("wrist")]
+    np.testing.assert_allclose(wrist, [0.0, 0.0, -0.095])
+    np.testing.assert_allclose(retargeter.human_tips(frame), keypoints[[8, 12, 16, 4]] + wrist)

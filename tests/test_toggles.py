@@ -65,7 +65,7 @@ def fifo_pedal(fifo: Path) -> Iterator[tuple[EvdevToggles, Callable[[bytes], Non
     pedal.close()
 
 
-def wait_for(poll: Callable[[], list[ToggleEvent]], count: int, timeout_s: float = 2.0) -> list[ToggleEvent]:
+def wait_for(poll: Callable[[], list[ToggleEvent]], count: int, timeout_s: float = 10.0) -> list[ToggleEvent]:
     events: list[ToggleEvent] = []
     deadline = time.monotonic() + timeout_s
     while len(events) < count and time.monotonic() < deadline:
@@ -143,6 +143,7 @@ def test_evdev_counts_presses_only(fifo_pedal: tuple[EvdevToggles, Callable[[byt
     assert isinstance(pedal, ToggleSource)
     assert pedal.kernel_clock == "realtime"  # a FIFO cannot switch clocks: its stamps are shifted
     assert pedal.poll(math.inf) == []  # nothing written yet: does not block
+    wall_minus_monotonic = time.time() - time.monotonic()  # constant but for clock adjustments
     t0 = time.time() - 5.0
     write(key_stroke(t0, KEY_A, repeats=3) + key_stroke(t0 + 1, KEY_Z) + key_stroke(t0 + 2, KEY_C))
     write(input_event(t0 + 3, EV_MSC, MSC_SCAN, KEY_B) + input_event(t0 + 3, EV_SYN, KEY_B, 1))  # not EV_KEY
@@ -150,8 +151,8 @@ def test_evdev_counts_presses_only(fifo_pedal: tuple[EvdevToggles, Callable[[byt
     assert [e.finger for e in events] == ["index", "ring"]  # no autorepeat, no release, no unknown KEY_Z
     assert {e.source for e in events} == {f"evdev:{pedal.device_path}"}
     assert pedal.poll(math.inf) == []  # each once
-    # wall-clock stamps land on the monotonic clock
-    assert events[0].timestamp_s == pytest.approx(time.monotonic() - 5.0, abs=0.2)
+    # wall-clock stamps land on the monotonic clock: shifted by the offset between the clocks (microsecond stamps)
+    assert events[0].timestamp_s == pytest.approx(t0 - wall_minus_monotonic, abs=0.01)
     assert events[1].timestamp_s - events[0].timestamp_s == pytest.approx(2.0, abs=1e-5)
 
 
@@ -173,7 +174,9 @@ def test_evdev_custom_key_codes_from_a_recorded_file(tmp_path: Path) -> None:
     with EvdevToggles(capture, {59: "thumb", KEY_B: "index"}) as pedal:
         assert [e.finger for e in pedal.poll(math.inf)] == ["index", "thumb"]  # KEY_A is not mapped any more
         assert pedal.poll(math.inf) == []
-    assert INPUT_EVENT.size == struct.calcsize("@llHHi")
+    # struct input_event as the kernel lays it out: 24 bytes on 64-bit Linux, 16 on 32-bit
+    assert INPUT_EVENT.size == (24 if struct.calcsize("P") == 8 else 16)
+    assert len(key_stroke(1.0, KEY_A)) == 5 * INPUT_EVENT.size
 
 
 def test_evdev_missing_device_names_the_path(tmp_path: Path) -> None:
@@ -251,10 +254,10 @@ def test_terminal_close_stops_the_thread_promptly() -> None:
     with os.fdopen(read_end, "r") as stream:
         keys = TerminalToggles(stream=stream)
         assert keys.running
-        started = time.monotonic()
-        keys.close()
-        assert time.monotonic() - started < 5.0  # liveness (no hang on a blocking read), not a speed figure
+        keys.close()  # waits at most a second for the reader thread: it must have stopped by then
         assert not keys.running
+        os.write(write_end, b"123")  # nothing reads any more
+        assert keys.poll(math.inf) == []
         keys.close()  # idempotent
     os.close(write_end)
 

@@ -8,9 +8,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from respilot.bench.trajectory import FIST, OPEN, SPREAD, benchmark_trajectory
+from respilot.bench import trajectory
+from respilot.bench.trajectory import benchmark_trajectory
 from respilot.glove import HUMAN_RANGE_RAD
+from respilot.hands import human_poses
 from respilot.hands.human import HumanHand
+from respilot.hands.human_poses import FIST, OPEN, RELAXED, SPREAD, min_jerk, min_jerk_path, pinch_pose
 from respilot.io.atomic import write_atomic, write_text_atomic
 from respilot.progress import Progress
 
@@ -33,6 +36,42 @@ def test_trajectory_visits_every_pose() -> None:
         assert np.linalg.norm(keypoints[:, 4] - keypoints[:, tip], axis=1).min() < 0.01  # a real pinch
     for pose in (OPEN, FIST, SPREAD):
         assert np.abs(angles - pose).max(axis=1).min() < np.deg2rad(5.0)
+
+
+def test_the_trajectory_module_re_exports_the_human_poses() -> None:
+    for name in ("OPEN", "FIST", "RELAXED", "SPREAD", "pinch_pose"):
+        assert getattr(trajectory, name) is getattr(human_poses, name), name
+    np.testing.assert_allclose(np.rad2deg(OPEN[:8]), [15, -10, 0, 0, 0, 0, 5, 0])
+    np.testing.assert_allclose(np.rad2deg(FIST[4:8]), [0, 85, 95, 60])
+    np.testing.assert_allclose(np.rad2deg(RELAXED[:4]), [10, 5, 15, 10])
+    with pytest.raises(ValueError, match="n_frames must be >= 1, got 0"):
+        benchmark_trajectory(0)
+
+
+def test_min_jerk_profile_by_hand() -> None:
+    s = np.array([0.0, 0.25, 0.5, 0.75, 1.0])
+    # s^3 (10 - 15 s + 6 s^2): 0, 0.103515625, 0.5, 0.896484375, 1
+    np.testing.assert_allclose(min_jerk(s), [0.0, 0.103515625, 0.5, 0.896484375, 1.0], rtol=0, atol=1e-15)
+    # it starts and ends at rest: zero velocity and acceleration at both ends
+    h = 1e-4
+    for end in (0.0, 1.0):
+        velocity = (min_jerk(np.array(end + h)) - min_jerk(np.array(end - h))) / (2 * h)
+        acceleration = (min_jerk(np.array(end + h)) - 2 * min_jerk(np.array(end)) + min_jerk(np.array(end - h))) / h**2
+        assert abs(velocity) < 1e-6 and abs(acceleration) < 1e-3
+    assert (np.diff(min_jerk(np.linspace(0.0, 1.0, 101))) > 0).all()
+
+
+def test_min_jerk_path_between_two_poses() -> None:
+    path = min_jerk_path(OPEN, FIST, 10)
+    assert path.shape == (10, 20)
+    # the last frame is the end pose (to rounding: start + 1.0 * (end - start)), the first is one step on
+    np.testing.assert_allclose(path[-1], FIST, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(path[4], (OPEN + FIST) / 2, atol=1e-15)  # frame 5 of 10: halfway, by symmetry
+    np.testing.assert_allclose(path[0], OPEN + min_jerk(np.array(0.1)) * (FIST - OPEN), atol=1e-15)
+    progress = (path - OPEN)[:, 5] / (FIST - OPEN)[5]  # index MCP flexion, 0 -> 85 deg
+    assert (np.diff(progress) > 0).all()
+    pinch = pinch_pose("index")
+    np.testing.assert_allclose(min_jerk_path(pinch, pinch, 3), np.tile(pinch, (3, 1)))
 
 
 def test_atomic_write_keeps_the_old_file_on_failure(tmp_path: Path) -> None:

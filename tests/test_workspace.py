@@ -42,6 +42,9 @@ def test_fingertip_workspace_by_hand(allegro: RobotHand) -> None:
 def test_a_sweep_covers_more_than_a_point(allegro: RobotHand) -> None:
     rng = np.random.default_rng(0)
     q = rng.uniform(allegro.lower_rad, allegro.upper_rad, size=(500, 16))
-    assert joint_workspace(q, allegro).total > joint_workspace(q[:1].repeat(500, axis=0), allegro).total
+    point = joint_workspace(q[:1].repeat(500, axis=0), allegro)
+    assert point.counts == {"index": 1, "middle": 1, "ring": 1, "thumb": 1}
+    assert point.total == pytest.approx(4 * 0.05**4)
+    assert joint_workspace(q, allegro).total > 10 * point.total
     with pytest.raises(InvalidInputError, match=r"shape \(N, 16\)"):
         joint_workspace(q[:, :15], allegro)

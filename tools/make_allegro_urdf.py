@@ -1,6 +1,6 @@
 """Write the built-in Allegro right hand URDF (``src/respilot/hands/data/allegro_right.urdf``).
 
-The model is written from the kinematic facts collected in ``shared/docs/FACTS.md`` section 1
+The model is written from the Allegro hand's published kinematics (Wonik Robotics; the public URDF descriptions agree)
 (joint origins, axes, limits, link collision boxes). It has no meshes: every link carries a box
 collision shape with the inertia of a solid box (density 800 kg/m^3; the palm has its measured mass),
 and every fingertip a sphere of radius 0.012 m centred on its ``link_N_tip`` frame, which sits at the

@@ -4,7 +4,7 @@ This is the angle side of a :class:`~respilot.frames.HandFrame`: the order, name
 20 glove angles every module reads, the human range of motion they are checked against, and the
 converter from Manus ergonomics data (degrees, vendor names) into it.
 
-Layout, per digit, four channels in this order (FACTS.md section 5):
+Layout, per digit, four channels in this order (the Manus ergonomics data):
 thumb: CMC spread (abduction), CMC flexion, MCP flexion, IP flexion;
 index, middle, ring, pinky: MCP spread, MCP flexion, PIP flexion, DIP flexion.
 Flexion is positive toward the palm. Spread is positive toward the thumb side of the hand for every
@@ -34,7 +34,8 @@ N_GLOVE_ANGLES = len(GLOVE_CHANNELS)
 DIGIT_SLICES: dict[str, slice] = {digit: slice(4 * i, 4 * i + 4) for i, digit in enumerate(DIGITS)}
 """Glove channels of each digit: ``angles[DIGIT_SLICES['index']]`` are the four index angles."""
 
-# Human range of motion in degrees (FACTS.md section 6), in the glove's sign convention.
+# Human range of motion in degrees (textbook clinical ranges: MCP -45..90, PIP 0..100, DIP -10..90, thumb CMC,
+# MCP and IP as below), in the glove's sign convention.
 # Index and middle abduct toward the thumb (positive spread); ring and pinky abduct away from it.
 _HUMAN_RANGE_DEG: dict[str, tuple[float, float]] = {
     "thumb_cmc_spread": (-30.0, 60.0),

@@ -10,63 +10,16 @@ machine; it is input for ``respilot bench``, not an evaluation of workspace cove
 
 from __future__ import annotations
 
-from functools import lru_cache
-
 import numpy as np
 from numpy.typing import NDArray
-from scipy.optimize import least_squares
 
-from respilot.glove import DIGIT_SLICES, HUMAN_RANGE_RAD, N_GLOVE_ANGLES
+from respilot.glove import HUMAN_RANGE_RAD, N_GLOVE_ANGLES
 from respilot.hands.human import HumanHand
+from respilot.hands.human_poses import FIST, OPEN, RELAXED, SPREAD, min_jerk, pinch_pose
+
+__all__ = ["FIST", "OPEN", "RELAXED", "SAMPLE_RATE_HZ", "SPREAD", "benchmark_trajectory", "pinch_pose"]
 
 SAMPLE_RATE_HZ = 100.0
-_TIP = {"index": 8, "middle": 12, "ring": 16, "pinky": 20}
-
-
-def _pose_deg(thumb: tuple[float, ...], fingers: dict[str, tuple[float, ...]]) -> NDArray[np.float64]:
-    angles = np.zeros(N_GLOVE_ANGLES)
-    angles[DIGIT_SLICES["thumb"]] = thumb
-    for digit, values in fingers.items():
-        angles[DIGIT_SLICES[digit]] = values
-    return np.deg2rad(angles)
-
-
-RELAXED = _pose_deg((10, 5, 15, 10), {d: (0, 20, 25, 15) for d in ("index", "middle", "ring", "pinky")})
-OPEN = _pose_deg((15, -10, 0, 0), {d: (0, 0, 5, 0) for d in ("index", "middle", "ring", "pinky")})
-FIST = _pose_deg((-5, 30, 50, 45), {d: (0, 85, 95, 60) for d in ("index", "middle", "ring", "pinky")})
-SPREAD = _pose_deg(
-    (45, -15, 0, 0), {"index": (25, 5, 5, 0), "middle": (5, 5, 5, 0), "ring": (-12, 5, 5, 0), "pinky": (-25, 5, 5, 0)}
-)
-
-
-@lru_cache(maxsize=8)
-def pinch_pose(finger: str, hand_length_m: float = 0.19, hand_breadth_m: float = 0.085) -> NDArray[np.float64]:
-    """Glove angles of a thumb-``finger`` tip pinch on a hand of this size, other fingers relaxed.
-
-    Solved by least squares on the human model within the human range of motion, regularised toward
-    the relaxed hand so the rest of the pose stays natural.
-    """
-    hand = HumanHand(hand_length_m, hand_breadth_m)
-    free = np.r_[np.arange(4), np.arange(DIGIT_SLICES[finger].start, DIGIT_SLICES[finger].stop)]
-    lower, upper = HUMAN_RANGE_RAD[free, 0], HUMAN_RANGE_RAD[free, 1]
-    base = RELAXED.copy()
-    tip = _TIP[finger]
-
-    def residual(x: NDArray[np.float64]) -> NDArray[np.float64]:
-        angles = base.copy()
-        angles[free] = x
-        keypoints = hand.keypoints(angles)
-        return np.r_[(keypoints[4] - keypoints[tip]) / 0.01, 0.05 * (x - base[free])]
-
-    start = np.clip(base[free] + np.deg2rad(20.0), lower, upper)
-    solution = least_squares(residual, start, bounds=(lower, upper), xtol=1e-10, ftol=1e-10)
-    pose = base.copy()
-    pose[free] = solution.x
-    return pose
-
-
-def _min_jerk(s: NDArray[np.float64]) -> NDArray[np.float64]:
-    return s**3 * (10.0 - 15.0 * s + 6.0 * s**2)
 
 
 def benchmark_trajectory(
@@ -119,7 +72,7 @@ def benchmark_trajectory(
 
     angles = np.empty((0, N_GLOVE_ANGLES))
     for start, end, duration, hold in zip(keyframes[:-1], keyframes[1:], durations, holds, strict=True):
-        s = _min_jerk(np.arange(1, duration + 1) / duration)[:, None]
+        s = min_jerk(np.arange(1, duration + 1) / duration)[:, None]
         segment = start + s * (end - start)
         angles = np.vstack([angles, segment, np.repeat(end[None], hold, axis=0)])
     angles = np.vstack([OPEN[None], angles])[:n_frames]

@@ -1,11 +1,10 @@
 """Per-finger training sets from a recorded calibration (paper section 3.2).
 
 For every sample and every active finger f: the input is the operator's four glove angles of the digit
-f, and the target is the finger's residual xi_f = V(q_r[f]) - V(q_o*(q_h)[f]) (Res-GP) or the label
-V(q_r[f]) itself (the direct GP baseline), flattened row by row ([cos q1, sin q1, cos q2, ...]). q_o* is
-HKVM's output for the sample, solved from a cold start (the retargeter is reset for every sample, so
-the dataset does not depend on the order of the poses). A pose trains only the GPs of its active
-fingers (partial labelling).
+f, and the target is the finger's residual xi_f = V(q_r[f]) - V(q_base[f]) (Res-GP, Res-NN) or the label
+V(q_r[f]) itself (the direct baselines), flattened row by row ([cos q1, sin q1, cos q2, ...]). q_base is
+the base retargeter's configuration at the sample (:mod:`respilot.calibration.labels`). A pose trains
+only the models of its active fingers (partial labelling).
 """
 
 from __future__ import annotations
@@ -20,18 +19,20 @@ from respilot.errors import InvalidInputError
 from respilot.glove import DIGIT_SLICES
 from respilot.gp.icm import MIN_POINTS
 from respilot.gp.representation import rows_from_angles
-from respilot.retarget.hkvm import HKVMRetargeter
+from respilot.hands.robot import RobotHand
+
+__all__ = ["FingerDataset", "build_datasets"]
 
 
 @dataclass(frozen=True)
 class FingerDataset:
-    """Training data of one finger's GP.
+    """Training data of one finger's model.
 
     Attributes:
         finger: robot finger (and the glove digit of the same name).
         pose_ids: (m,) the poses that label it.
         inputs_rad: (m, 4) the operator's glove angles of the digit.
-        residual_targets: (m, 2|f|) V(label) - V(HKVM) rows, flattened.
+        residual_targets: (m, 2|f|) V(label) - V(base) rows, flattened.
         label_targets: (m, 2|f|) V(label) rows, flattened.
     """
 
@@ -41,21 +42,20 @@ class FingerDataset:
     residual_targets: NDArray[np.float64]
     label_targets: NDArray[np.float64]
 
-
-def base_configurations(samples: tuple[CalibrationSample, ...], hkvm: HKVMRetargeter) -> NDArray[np.float64]:
-    """(m, n) HKVM output for each sample, each from a cold start."""
-    out = np.empty((len(samples), hkvm.hand.n_joints))
-    for i, sample in enumerate(samples):
-        hkvm.reset()
-        out[i] = hkvm.retarget(sample.frame()).q
-    hkvm.reset()
-    return out
+    @property
+    def base_targets(self) -> NDArray[np.float64]:
+        """(m, 2|f|) V(base) rows, flattened: what a residual is added to."""
+        return self.label_targets - self.residual_targets
 
 
-def build_datasets(samples: tuple[CalibrationSample, ...], hkvm: HKVMRetargeter) -> dict[str, FingerDataset]:
-    """One dataset per robot finger; raises if a finger has fewer than three labelled poses."""
-    hand = hkvm.hand
-    base = base_configurations(samples, hkvm)
+def build_datasets(
+    samples: tuple[CalibrationSample, ...], base_q_rad: NDArray[np.float64], hand: RobotHand
+) -> dict[str, FingerDataset]:
+    """One dataset per robot finger from the samples and their (m, n) base configurations; raises if a
+    finger has fewer than three labelled poses or no glove digit of its name."""
+    base = np.asarray(base_q_rad, dtype=np.float64)
+    if base.shape != (len(samples), hand.n_joints):
+        raise InvalidInputError(f"expected ({len(samples)}, {hand.n_joints}) base configurations, got {base.shape}")
     datasets = {}
     for finger, joints in hand.fingers.items():
         if finger not in DIGIT_SLICES:

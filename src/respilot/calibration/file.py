@@ -1,20 +1,23 @@
 """The per-operator calibration file (JSON, versioned, checksummed, written atomically).
 
-Layout (schema 1)::
+Layout (schema 2)::
 
-    {"format": "respilot-calibration", "schema": 1, "respilot": "0.1.0", "created_utc": ...,
+    {"format": "respilot-calibration", "schema": 2, "respilot": "0.1.0", "created_utc": ...,
      "robot": {"name": ..., "joint_names": [...]},
      "pose_library": {"id": ..., "sha256": ...},
-     "operator": {...}, "warnings": [...], "hkvm": {... HKVM preset ...},
+     "operator": {...}, "warnings": [...],
+     "settings": {... the Res-GP settings: method, base, labels, anchors, gp ...},
      "samples": [{"pose": id, "active": [...], "glove_angles_rad": [20], "keypoints_palm_m": [[3] x 21] | null,
-                  "robot_q_rad": [n]}, ...],
-     "models": {"resgp" | "gp": {finger: {"inputs_rad", "targets", "lengthscales_rad", "noise_std",
-                "task_cholesky", "mean", "log_marginal_likelihood", "fitter", "fit_seconds"}}},
+                  "robot_q_rad": [n], "base_q_rad": [n]}, ...],
+     "models": {"resgp": {finger: {...}}, "gp": {finger: {...}} | null},
      "sha256": hex digest of the file's canonical JSON without this key}
 
 Floats are written with full precision (Python's shortest round-trip repr), so the file alone restores
-an identical retargeter: the GP training data and hyperparameters are stored, nothing is refitted or
-recomputed on load. The raw pairs are kept so a calibration can be refitted later.
+an identical retargeter, and writing a loaded file again gives the same bytes: the GP training data and
+hyperparameters and each sample's base configuration are stored, nothing is refitted or recomputed on
+load. Schema 1 files (respilot 0.1 before the settings schema: an ``hkvm`` preset, no base
+configurations) are read too: their base configurations are recomputed as they were made, one cold
+start per pose.
 """
 
 from __future__ import annotations
@@ -27,48 +30,19 @@ from typing import Any
 import numpy as np
 
 from respilot import __version__
-from respilot.calibration.model import Calibration, FingerModel
+from respilot.calibration.model import Calibration
 from respilot.calibration.recording import CalibrationSample
-from respilot.errors import CalibrationError
-from respilot.gp.icm import IcmParameters
+from respilot.config.learned import ResGPConfig
+from respilot.config.load import config_to_dict, convert_config
+from respilot.errors import CalibrationError, ConfigError
 from respilot.hands.robot import RobotHand
 from respilot.io.atomic import write_text_atomic
+from respilot.residual.gp import GPResidual
+
+__all__ = ["FORMAT", "SCHEMA", "calibration_to_json", "load_calibration", "save_calibration"]
 
 FORMAT = "respilot-calibration"
-SCHEMA = 1
-
-
-def _model_to_json(model: FingerModel) -> dict[str, Any]:
-    p = model.parameters
-    return {
-        "inputs_rad": model.inputs_rad.tolist(),
-        "targets": model.targets.tolist(),
-        "lengthscales_rad": p.lengthscales_rad.tolist(),
-        "noise_std": p.noise_std,
-        "task_cholesky": p.task_cholesky.tolist(),
-        "mean": None if p.mean is None else p.mean.tolist(),
-        "log_marginal_likelihood": model.log_marginal_likelihood,
-        "fitter": model.fitter,
-        "fit_seconds": model.fit_seconds,
-    }
-
-
-def _model_from_json(finger: str, raw: dict[str, Any]) -> FingerModel:
-    parameters = IcmParameters(
-        lengthscales_rad=np.asarray(raw["lengthscales_rad"], dtype=np.float64),
-        noise_std=float(raw["noise_std"]),
-        task_cholesky=np.asarray(raw["task_cholesky"], dtype=np.float64),
-        mean=None if raw["mean"] is None else np.asarray(raw["mean"], dtype=np.float64),
-    )
-    return FingerModel(
-        finger=finger,
-        inputs_rad=np.asarray(raw["inputs_rad"], dtype=np.float64),
-        targets=np.asarray(raw["targets"], dtype=np.float64),
-        parameters=parameters,
-        log_marginal_likelihood=float(raw["log_marginal_likelihood"]),
-        fitter=str(raw["fitter"]),
-        fit_seconds=float(raw["fit_seconds"]),
-    )
+SCHEMA = 2
 
 
 def _digest(document: dict[str, Any]) -> str:
@@ -77,6 +51,7 @@ def _digest(document: dict[str, Any]) -> str:
 
 
 def calibration_to_json(calibration: Calibration) -> dict[str, Any]:
+    """The file's JSON document (with its checksum)."""
     document: dict[str, Any] = {
         "format": FORMAT,
         "schema": SCHEMA,
@@ -86,7 +61,7 @@ def calibration_to_json(calibration: Calibration) -> dict[str, Any]:
         "pose_library": {"id": calibration.library_id, "sha256": calibration.library_digest},
         "operator": calibration.operator,
         "warnings": list(calibration.warnings),
-        "hkvm": calibration.hkvm,
+        "settings": json.loads(json.dumps(config_to_dict(calibration.settings))),
         "samples": [
             {
                 "pose": s.pose_id,
@@ -94,12 +69,13 @@ def calibration_to_json(calibration: Calibration) -> dict[str, Any]:
                 "glove_angles_rad": s.glove_angles_rad.tolist(),
                 "keypoints_palm_m": None if s.keypoints_palm_m is None else s.keypoints_palm_m.tolist(),
                 "robot_q_rad": s.robot_q_rad.tolist(),
+                "base_q_rad": base.tolist(),
             }
-            for s in calibration.samples
+            for s, base in zip(calibration.samples, calibration.base_q_rad, strict=True)
         ],
         "models": {
-            "resgp": {finger: _model_to_json(m) for finger, m in calibration.residual.items()},
-            "gp": {finger: _model_to_json(m) for finger, m in calibration.direct.items()},
+            "resgp": calibration.residual.to_json(),
+            "gp": None if calibration.direct is None else calibration.direct.to_json(),
         },
     }
     document["sha256"] = _digest(document)
@@ -111,14 +87,7 @@ def save_calibration(calibration: Calibration, path: str | Path) -> None:
     write_text_atomic(path, json.dumps(calibration_to_json(calibration), indent=1) + "\n")
 
 
-def load_calibration(path: str | Path, *, hand: RobotHand | None = None) -> Calibration:
-    """Read a calibration file; with ``hand``, also check it was made for that robot.
-
-    Raises:
-        CalibrationError: missing, truncated or corrupt file, another format, a newer schema, a checksum
-            mismatch, or (with ``hand``) a calibration for another robot.
-    """
-    path = Path(path)
+def _read_document(path: Path) -> dict[str, Any]:
     try:
         text = path.read_text()
     except FileNotFoundError:
@@ -141,7 +110,34 @@ def load_calibration(path: str | Path, *, hand: RobotHand | None = None) -> Cali
         raise CalibrationError(f"calibration file {path} has an invalid schema {schema!r}")
     if document.get("sha256") != _digest(document):
         raise CalibrationError(f"calibration file {path} is corrupt: its checksum does not match its contents")
+    return document
+
+
+def _schema1_settings(document: dict[str, Any]) -> dict[str, Any]:
+    """Schema 1 kept an HKVM preset and labelled every pose with one cold start: the same as settings."""
+    hkvm = dict(document["hkvm"])
+    both = hkvm.pop("cold_start_both_solvers", True)
+    solver = hkvm.get("solver", "newton")
+    hkvm["cold_start"] = {"seeds": ["rest"], "solvers": ["newton", "slsqp"] if both else [solver]}
+    hkvm.pop("hand", None)
+    models: list[dict[str, Any]] = list(document["models"]["resgp"].values())
+    fitter = models[0].get("fitter", "lbfgs") if models else "lbfgs"
+    return {"method": "resgp", "base": hkvm, "labels": "cold", "anchors": None, "gp": {"fitter": fitter}}
+
+
+def load_calibration(path: str | Path, *, hand: RobotHand | None = None) -> Calibration:
+    """Read a calibration file; with ``hand``, also check it was made for that robot.
+
+    Raises:
+        CalibrationError: missing, truncated or corrupt file, another format, a newer schema, a checksum
+            mismatch, malformed settings or models, or (with ``hand``) a calibration for another robot.
+    """
+    path = Path(path)
+    document = _read_document(path)
+    schema = document["schema"]
     try:
+        raw_settings = document["settings"] if schema >= 2 else _schema1_settings(document)
+        settings = convert_config(raw_settings, source=f"{path} settings", expect=ResGPConfig)
         samples = tuple(
             CalibrationSample(
                 pose_id=str(s["pose"]),
@@ -152,21 +148,40 @@ def load_calibration(path: str | Path, *, hand: RobotHand | None = None) -> Cali
             )
             for s in document["samples"]
         )
+        direct = document["models"].get("gp")
+        base_q = np.array([s["base_q_rad"] for s in document["samples"]], dtype=np.float64) if schema >= 2 else None
         calibration = Calibration(
             hand_name=str(document["robot"]["name"]),
             joint_names=tuple(document["robot"]["joint_names"]),
             library_id=str(document["pose_library"]["id"]),
             library_digest=str(document["pose_library"]["sha256"]),
             operator=dict(document["operator"]),
-            hkvm=dict(document["hkvm"]),
+            settings=settings,
             samples=samples,
-            residual={f: _model_from_json(f, m) for f, m in document["models"]["resgp"].items()},
-            direct={f: _model_from_json(f, m) for f, m in document["models"]["gp"].items()},
+            base_q_rad=base_q if base_q is not None else np.zeros((len(samples), len(document["robot"]["joint_names"]))),
+            residual=GPResidual.from_json(document["models"]["resgp"]),
+            direct=None if not direct else GPResidual.from_json(direct),
             created_utc=str(document["created_utc"]),
             warnings=tuple(str(w) for w in document.get("warnings", [])),
         )
-    except (KeyError, TypeError, ValueError) as error:
+    except ConfigError as error:
+        raise CalibrationError(f"calibration file {path} has malformed settings: {error}") from None
+    except (KeyError, TypeError, ValueError, IndexError) as error:
         raise CalibrationError(f"calibration file {path} is malformed: {error!r}") from None
     if hand is not None:
         calibration.check_hand(hand)
+    if base_q is None:
+        calibration = _recompute_schema1_labels(calibration, hand)
     return calibration
+
+
+def _recompute_schema1_labels(calibration: Calibration, hand: RobotHand | None) -> Calibration:
+    import dataclasses
+
+    from respilot.calibration.labels import base_labels
+    from respilot.retarget.bases import build_base
+
+    robot = hand if hand is not None else RobotHand.load(calibration.hand_name)
+    calibration.check_hand(robot)
+    labels = base_labels(calibration.samples, build_base(calibration.settings.base, robot), "cold")
+    return dataclasses.replace(calibration, base_q_rad=labels.q_rad)

@@ -1,29 +1,39 @@
-"""Fit one operator's calibration: datasets from the recorded pairs, then a GP per finger (Algorithm 3)."""
+"""Fit one operator's calibration: base labels, per-finger datasets, then a GP per finger (Algorithm 3).
+
+    samples (the operator matching each pose) --base labels--> datasets --GP fit--> Calibration
+
+The settings (:class:`~respilot.config.ResGPConfig`: the base, how poses are labelled, the GP fitter) are
+stored in the calibration, so the file alone restores the same retargeter.
+"""
 
 from __future__ import annotations
 
 import datetime
-import time
 from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 
 from respilot.calibration.dataset import FingerDataset, build_datasets
-from respilot.calibration.model import Calibration, FingerModel
+from respilot.calibration.labels import base_labels
+from respilot.calibration.model import Calibration
 from respilot.calibration.poses import PoseLibrary
 from respilot.calibration.recording import CalibrationSample
-from respilot.errors import ConfigError
-from respilot.gp.icm import fit_adam, fit_lbfgs
+from respilot.config.learned import ResGPConfig
+from respilot.config.load import method_of, validated
 from respilot.hands.robot import RobotHand
-from respilot.retarget.hkvm import HKVMConfig, HKVMRetargeter
+from respilot.residual.gp import GPResidual, fit_finger_gp
+from respilot.retarget.bases import build_base
 
-FITTERS = ("lbfgs", "adam")
+__all__ = ["CONFLICT_INPUT_RAD", "CONFLICT_LABEL_RAD", "REPRODUCTION_RAD", "calibrate", "conflicting_poses", "unreproduced_poses"]
+
 CONFLICT_INPUT_RAD = 0.05
 CONFLICT_LABEL_RAD = 0.1
+REPRODUCTION_RAD = 0.05
+"""A calibration pose whose label the fitted residual misses by more than this (any joint) gets a warning."""
 
 
-def conflicting_poses(datasets: dict[str, FingerDataset], hand: RobotHand) -> list[str]:
+def conflicting_poses(datasets: dict[str, FingerDataset]) -> list[str]:
     """Pairs of poses a finger's GP cannot tell apart: the operator's digit angles within 0.05 rad
     (about 3 deg) of each other, the robot labels more than 0.1 rad apart. The GP averages such labels,
     so neither pose is reproduced; the operator should redo one of them."""
@@ -45,14 +55,32 @@ def conflicting_poses(datasets: dict[str, FingerDataset], hand: RobotHand) -> li
     return messages
 
 
-def fit_finger(finger: str, inputs: Any, targets: Any, *, fitter: str, constant_mean: bool, seed: int) -> FingerModel:
-    """Fit one finger's GP with the named fitter (``lbfgs``: fast default; ``adam``: the paper's)."""
-    if fitter not in FITTERS:
-        raise ConfigError(f"GP fitter must be one of {FITTERS}, got {fitter!r}")
-    start = time.perf_counter()
-    fit = fit_lbfgs if fitter == "lbfgs" else fit_adam
-    parameters, value = fit(inputs, targets, constant_mean=constant_mean, seed=seed)
-    return FingerModel(finger, inputs, targets, parameters, value, fitter, time.perf_counter() - start)
+def unreproduced_poses(datasets: dict[str, FingerDataset], residual: GPResidual) -> list[str]:
+    """Poses whose labels the fitted GPs miss by more than :data:`REPRODUCTION_RAD` on their finger.
+
+    The GP cannot tell poses apart that the operator matched with nearly the same digit angles (closer than
+    about its shortest lengthscale, 0.2 rad), and averages their corrections; the operator should redo one
+    of them with a more distinct hand shape."""
+    messages = []
+    for finger, data in datasets.items():
+        gp = residual.models[finger].gp()
+        base = data.base_targets.reshape(len(data.pose_ids), -1, 2)
+        labels = data.label_targets.reshape(len(data.pose_ids), -1, 2)
+        fitted = base + gp.predict_mean_batch(data.inputs_rad).reshape(base.shape)
+        error = np.abs(
+            np.angle(np.exp(1j * (np.arctan2(fitted[..., 1], fitted[..., 0]) - np.arctan2(labels[..., 1], labels[..., 0]))))
+        )
+        worst = error.max(axis=1)
+        for i in np.flatnonzero(worst > REPRODUCTION_RAD):
+            gaps = np.abs(np.angle(np.exp(1j * (data.inputs_rad - data.inputs_rad[i])))).max(axis=1)
+            gaps[i] = np.inf
+            nearest = data.pose_ids[int(np.argmin(gaps))]
+            messages.append(
+                f"{finger}: pose {data.pose_ids[i]} is reproduced only within {worst[i]:.2f} rad; the finger's nearest pose, "
+                f"{nearest}, was matched {np.rad2deg(gaps.min()):.0f} deg away, and poses matched with similar hand shapes "
+                "are averaged: redo one of them with a more distinct shape"
+            )
+    return messages
 
 
 def calibrate(
@@ -61,36 +89,46 @@ def calibrate(
     library: PoseLibrary,
     *,
     operator: dict[str, Any],
-    hkvm_config: HKVMConfig | None = None,
-    fitter: str = "lbfgs",
-    seed: int = 0,
+    settings: ResGPConfig | None = None,
     direct_gp: bool = True,
     progress: Callable[[str], None] | None = None,
 ) -> Calibration:
-    """Build the per-finger datasets and fit the Res-GP (and, with ``direct_gp``, the GP baseline) models."""
+    """Label the samples with the base, build the per-finger datasets and fit the Res-GP models (and, with
+    ``direct_gp``, the GP baseline's with the same fitter).
+
+    Args:
+        samples: the operator's matched poses (``SyntheticOperator.calibrate``, a recording, ...).
+        hand, library: the robot and the pose library the samples are for.
+        operator: who was calibrated (stored in the file).
+        settings: Res-GP settings (default: the ``resgp`` defaults; ``load_config("resgp_paper")`` for the paper's).
+        progress: called with a line of text per step.
+    """
     library.check_hand(hand)
-    config = hkvm_config if hkvm_config is not None else HKVMConfig.from_preset("hkvm")
-    datasets = build_datasets(samples, HKVMRetargeter(hand, config))
-    warnings = conflicting_poses(datasets, hand)
+    settings = validated(settings if settings is not None else ResGPConfig())
+    say = progress or (lambda text: None)
+    say(f"labelling {len(samples)} poses with the {method_of(settings.base)} base ({settings.labels})")
+    labels = base_labels(samples, build_base(settings.base, hand), settings.labels)
+    datasets = build_datasets(samples, labels.q_rad, hand)
+    warnings = conflicting_poses(datasets)
     residual, direct = {}, {}
     for finger, data in datasets.items():
-        if progress is not None:
-            progress(f"fitting {finger} ({len(data.pose_ids)} poses)")
-        residual[finger] = fit_finger(
-            finger, data.inputs_rad, data.residual_targets, fitter=fitter, constant_mean=False, seed=seed
-        )
+        say(f"fitting {finger} ({len(data.pose_ids)} poses)")
+        residual[finger] = fit_finger_gp(finger, data.inputs_rad, data.residual_targets, settings.gp, constant_mean=False)
         if direct_gp:
-            direct[finger] = fit_finger(finger, data.inputs_rad, data.label_targets, fitter=fitter, constant_mean=True, seed=seed)
+            direct[finger] = fit_finger_gp(finger, data.inputs_rad, data.label_targets, settings.gp, constant_mean=True)
+    fitted = GPResidual(residual)
+    warnings += unreproduced_poses(datasets, fitted)
     return Calibration(
         hand_name=hand.name,
         joint_names=hand.joint_names,
         library_id=library.id,
         library_digest=library.digest,
         operator=dict(operator),
-        hkvm=config.to_dict(),
+        settings=settings,
         samples=tuple(samples),
-        residual=residual,
-        direct=direct,
+        base_q_rad=labels.q_rad,
+        residual=fitted,
+        direct=GPResidual(direct) if direct_gp else None,
         warnings=tuple(warnings),
         created_utc=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
     )

@@ -1,4 +1,4 @@
-"""A fitted per-operator calibration: the raw pairs, the per-finger datasets and GP hyperparameters."""
+"""A fitted per-operator calibration: the recorded pairs, their base labels, the settings and the fitted models."""
 
 from __future__ import annotations
 
@@ -9,36 +9,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from respilot.calibration.recording import CalibrationSample
+from respilot.config.learned import ResGPConfig
 from respilot.errors import CalibrationError
-from respilot.gp.icm import IcmGP, IcmParameters
 from respilot.hands.robot import RobotHand
+from respilot.residual.gp import GPResidual
+from respilot.retarget.anchors import BasinAnchors
 
-
-@dataclass(frozen=True)
-class FingerModel:
-    """One finger's fitted GP: its training data, hyperparameters and how they were found.
-
-    Attributes:
-        finger: robot finger.
-        inputs_rad: (m, d) glove angles of the digit.
-        targets: (m, T) flattened V rows (residuals for Res-GP, labels for the direct GP).
-        parameters: fitted hyperparameters (``mean`` set for the direct GP's constant mean).
-        log_marginal_likelihood: at ``parameters`` [nats].
-        fitter: ``"lbfgs"`` or ``"adam"``.
-        fit_seconds: wall time of the fit [s].
-    """
-
-    finger: str
-    inputs_rad: NDArray[np.float64]
-    targets: NDArray[np.float64]
-    parameters: IcmParameters
-    log_marginal_likelihood: float
-    fitter: str
-    fit_seconds: float
-
-    def gp(self) -> IcmGP:
-        """The GP with its posterior cached."""
-        return IcmGP(self.inputs_rad, self.targets, self.parameters)
+__all__ = ["Calibration"]
 
 
 @dataclass(frozen=True)
@@ -49,10 +26,11 @@ class Calibration:
         hand_name, joint_names: the robot it was made for.
         library_id, library_digest: the pose library (and its exact file) that was matched.
         operator: who was calibrated (name, hand size, synthetic seed, ...).
-        hkvm: the HKVM preset whose outputs the residuals were taken against.
+        settings: the Res-GP settings it was made with (base retargeter, labelling, anchoring, GP fit).
         samples: the raw (operator, robot) pairs.
-        residual: per finger, the Res-GP model (zero mean).
-        direct: per finger, the direct GP baseline (constant mean).
+        base_q_rad: (m, n) the base retargeter's configuration at each sample (the residual's reference).
+        residual: the Res-GP residual (one zero-mean GP per finger).
+        direct: the GP baseline (one constant-mean GP per finger), or None if not fitted.
         created_utc: ISO time stamp.
         warnings: problems found in the recorded data (e.g. two poses matched with the same hand shape).
     """
@@ -62,10 +40,11 @@ class Calibration:
     library_id: str
     library_digest: str
     operator: dict[str, Any]
-    hkvm: dict[str, Any]
+    settings: ResGPConfig
     samples: tuple[CalibrationSample, ...]
-    residual: dict[str, FingerModel]
-    direct: dict[str, FingerModel]
+    base_q_rad: NDArray[np.float64]
+    residual: GPResidual
+    direct: GPResidual | None
     created_utc: str
     warnings: tuple[str, ...] = ()
 
@@ -76,7 +55,11 @@ class Calibration:
                 f"this calibration is for robot hand {self.hand_name!r} ({len(self.joint_names)} joints), "
                 f"not {hand.name!r} ({hand.n_joints} joints)"
             )
-        for models in (self.residual, self.direct):
-            unknown = [f for f in models if f not in hand.fingers]
+        for model in (self.residual, self.direct):
+            unknown = [] if model is None else [f for f in model.fingers if f not in hand.fingers]
             if unknown:
                 raise CalibrationError(f"the calibration has GPs for fingers {unknown} that {hand.name!r} lacks")
+
+    def anchors(self) -> BasinAnchors:
+        """The calibration poses as basin anchors of the base (:mod:`respilot.retarget.anchors`)."""
+        return BasinAnchors(np.stack([s.glove_angles_rad for s in self.samples]), self.base_q_rad)

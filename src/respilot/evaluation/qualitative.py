@@ -13,8 +13,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from respilot.calibration.fit import calibrate
-from respilot.calibration.poses import CalibrationPose, load_pose_library
+from respilot.calibration.poses import CalibrationPose
 from respilot.calibration.sheet import (
     VIEW_AZIMUTH_DEG,
     VIEW_ELEVATION_DEG,
@@ -27,7 +26,7 @@ from respilot.calibration.sheet import (
 from respilot.errors import ConfigError
 from respilot.evaluation.operators import OperatorProfile, paper_operators
 from respilot.evaluation.sweep import _opposition, _relaxed, workspace_sweep
-from respilot.evaluation.workspace_eval import LABELS, METHODS, build_method
+from respilot.evaluation.workspace_eval import LABELS, METHODS, build_method, calibrate_profile
 from respilot.frames import HandFrame
 from respilot.glove import GLOVE_CHANNELS, HUMAN_RANGE_RAD
 from respilot.hands.robot import RobotHand
@@ -75,8 +74,7 @@ def render_qualitative(
     hand = hand if hand is not None else RobotHand.load("allegro_right")
     profile = profile if profile is not None else paper_operators()[2]
     if retargeters is None:
-        library = load_pose_library(hand=hand)
-        calibration = calibrate(profile.operator.calibrate(library), hand, library, operator={"name": profile.name})
+        calibration = calibrate_profile(profile, hand)
         sweep = workspace_sweep(profile)[1]
         retargeters = {m: build_method(m, hand, calibration, sweep, nn_epochs=nn_epochs) for m in methods}
     methods = tuple(retargeters)

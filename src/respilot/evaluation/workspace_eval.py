@@ -10,7 +10,6 @@ their calibration file (``respilot evaluate workspace --recording R.npz --calibr
 
 from __future__ import annotations
 
-import dataclasses
 import multiprocessing
 import time
 from collections.abc import Callable, Sequence
@@ -25,6 +24,9 @@ from numpy.typing import NDArray
 from respilot.calibration.fit import calibrate
 from respilot.calibration.model import Calibration
 from respilot.calibration.poses import load_pose_library
+from respilot.config.learned import ResGPConfig
+from respilot.config.load import METHODS as _METHODS
+from respilot.config.load import load_config
 from respilot.errors import InvalidInputError
 from respilot.evaluation.operators import OperatorProfile
 from respilot.evaluation.sweep import workspace_sweep
@@ -35,7 +37,7 @@ from respilot.hands.robot import RobotHand
 from respilot.retarget.base import Retargeter, require_glove_angles
 
 MIN_RECORDING_FRAMES = 100
-METHODS = ("joint", "ik", "hkvm", "dexpilot", "nn", "gp", "resnn", "resgp")
+METHODS: tuple[str, ...] = tuple(_METHODS)
 LABELS = {
     "joint": "Joint",
     "ik": "IK",
@@ -51,39 +53,22 @@ LABELS = {
 def build_method(
     method: str, hand: RobotHand, calibration: Calibration, sweep_angles: NDArray[np.float64], *, nn_epochs: int | None = None
 ) -> Retargeter:
-    """One of the eight retargeters for this operator."""
-    if method == "joint":
-        from respilot.retarget.joint import JointRetargeter
+    """One of the eight retargeters for this operator, by the factory (Joint's range: the sweep's angles)."""
+    from respilot.factory import build_retargeter, with_epochs
 
-        return JointRetargeter.from_recording(hand, sweep_angles)
-    if method == "ik":
-        from respilot.retarget.ik import IKRetargeter
+    settings: Any = method
+    if method in ("nn", "resnn") and nn_epochs is not None:
+        settings = with_epochs(load_config(method), nn_epochs)
+    return build_retargeter(
+        settings, hand, calibration=calibration, recorded_angles_rad=sweep_angles if method == "joint" else None
+    )
 
-        return IKRetargeter(hand)
-    if method == "hkvm":
-        from respilot.retarget.hkvm import HKVMRetargeter
 
-        return HKVMRetargeter(hand)
-    if method == "dexpilot":
-        from respilot.retarget.dexpilot import DexPilotRetargeter
-
-        return DexPilotRetargeter(hand)
-    if method in ("nn", "resnn"):
-        from respilot.retarget.neural import NNConfig, NNRetargeter, ResNNRetargeter
-
-        config = NNConfig.from_preset("nn")
-        if nn_epochs is not None:
-            config = dataclasses.replace(config, epochs=nn_epochs, drop_epoch=min(config.drop_epoch, int(0.4 * nn_epochs)))
-        return (NNRetargeter if method == "nn" else ResNNRetargeter)(hand, calibration, config)
-    if method == "gp":
-        from respilot.retarget.learned import GPRetargeter
-
-        return GPRetargeter(hand, calibration)
-    if method == "resgp":
-        from respilot.retarget.residual import ResGPRetargeter
-
-        return ResGPRetargeter(hand, calibration)
-    raise ValueError(f"unknown method {method!r}")
+def calibrate_profile(profile: OperatorProfile, hand: RobotHand) -> Calibration:
+    """The synthetic operator's calibration with the shipped Res-GP settings (as ``respilot calibrate``)."""
+    library = load_pose_library(hand=hand)
+    settings = load_config("resgp", expect=ResGPConfig)
+    return calibrate(profile.operator.calibrate(library), hand, library, operator={"name": profile.name}, settings=settings)
 
 
 def evaluate_operator(
@@ -101,10 +86,8 @@ def evaluate_operator(
     qualitative figure, so that nothing is trained twice).
     """
     say = progress or (lambda text: None)
-    library = load_pose_library(hand=hand)
-    say(f"{profile.name}: calibrating on {len(library)} poses")
-    samples = profile.operator.calibrate(library)
-    calibration = calibrate(samples, hand, library, operator={"name": profile.name})
+    say(f"{profile.name}: calibrating on the calibration poses")
+    calibration = calibrate_profile(profile, hand)
     t_s, angles = workspace_sweep(profile)
     keypoints = profile.operator.hand.keypoints(angles)
     frames = [HandFrame(float(t), a, k) for t, a, k in zip(t_s, angles, keypoints, strict=True)]
@@ -191,11 +174,10 @@ def evaluate_recording(
     """
     from respilot.calibration.file import load_calibration
     from respilot.io.recording import load_recording
-    from respilot.retarget.hkvm import HKVMConfig
 
     calibration = load_calibration(calibration_path, hand=hand)
-    config = HKVMConfig.from_dict(calibration.hkvm, source=f"{calibration_path} hkvm")
-    human = HumanHand(config.human_hand_length_m, config.human_hand_breadth_m)
+    size = calibration.settings.base.human_hand
+    human = HumanHand(size.length_m, size.breadth_m)
     recording = load_recording(recording_path).completed(human, side=side)
     frames, skipped = [], 0
     for i in range(len(recording)):
@@ -221,7 +203,9 @@ def _complete_frame(frame: HandFrame, human: HumanHand) -> HandFrame:
     if frame.glove_angles_rad is None:
         from respilot.hands.human_inverse import glove_angles_from_keypoints
 
-        return HandFrame(frame.timestamp_s, glove_angles_from_keypoints(frame.keypoints_palm_m), frame.keypoints_palm_m)
+        return HandFrame(
+            frame.timestamp_s, glove_angles_from_keypoints(frame.keypoints_palm_m, canonical=True), frame.keypoints_palm_m
+        )
     return HandFrame(frame.timestamp_s, frame.glove_angles_rad, human.keypoints(frame.glove_angles_rad))
 
 

@@ -182,7 +182,12 @@ def _initial_vector(inputs: NDArray[np.float64], targets: NDArray[np.float64], c
     return IcmParameters(lengthscales, noise, np.linalg.cholesky(covariance), mean).to_vector()
 
 
-def _bounds(d: int, t: int, constant_mean: bool) -> list[tuple[float | None, float | None]]:
+def _bounds(d: int, t: int, constant_mean: bool, bounded: bool = True) -> list[tuple[float | None, float | None]]:
+    """Box bounds of the unconstrained vector; ``bounded=False``: none at all (the paper's fit, where only
+    positivity is built into the parameterisation and the noise floor keeps K_sigma invertible)."""
+    size = d + 1 + t * (t + 1) // 2 + (t if constant_mean else 0)
+    if not bounded:
+        return [(None, None)] * size
     log_l = (float(np.log(LENGTHSCALE_BOUNDS_RAD[0])), float(np.log(LENGTHSCALE_BOUNDS_RAD[1])))
     log_s = (float(np.log(NOISE_STD_BOUNDS[0])), float(np.log(NOISE_STD_BOUNDS[1])))
     rows, cols = np.tril_indices(t)
@@ -193,7 +198,7 @@ def _bounds(d: int, t: int, constant_mean: bool) -> list[tuple[float | None, flo
 
 
 def fit_lbfgs(
-    inputs: object, targets: object, *, constant_mean: bool = False, restarts: int = 5, seed: int = 0
+    inputs: object, targets: object, *, constant_mean: bool = False, restarts: int = 5, seed: int = 0, bounded: bool = True
 ) -> tuple[IcmParameters, float]:
     """Maximise the exact log marginal likelihood with L-BFGS-B (analytic gradient), from a data-scaled
     start and up to ``restarts`` seeded perturbations of it; returns the best parameters and their value.
@@ -204,7 +209,7 @@ def fit_lbfgs(
     """
     x, y = _check_data(inputs, targets)
     problem = MarginalLikelihood(x, y, constant_mean=constant_mean)
-    bounds = _bounds(x.shape[1], y.shape[1], constant_mean)
+    bounds = _bounds(x.shape[1], y.shape[1], constant_mean, bounded)
     low = np.array([-np.inf if b[0] is None else b[0] for b in bounds])
     high = np.array([np.inf if b[1] is None else b[1] for b in bounds])
     start = np.clip(_initial_vector(x, y, constant_mean), low, high)
@@ -255,9 +260,11 @@ def fit_adam(
     learning_rate: float = 0.01,
     epochs: int = 3000,
     seed: int = 0,
+    bounded: bool = True,
 ) -> tuple[IcmParameters, float]:
     """The paper's fitter (Algorithm 3): random initialisation, Adam (lr 0.01, 3000 epochs) on the exact
-    marginal likelihood, projected onto the same parameter bounds as :func:`fit_lbfgs`."""
+    marginal likelihood, projected onto the same parameter bounds as :func:`fit_lbfgs` (``bounded=False``:
+    no bounds, as the paper fits)."""
     x, y = _check_data(inputs, targets)
     problem = MarginalLikelihood(x, y, constant_mean=constant_mean)
     d, t = x.shape[1], y.shape[1]
@@ -265,7 +272,7 @@ def fit_adam(
     parts: list[Any] = [rng.uniform(-1.0, 1.0, d), rng.uniform(-3.0, -1.0, 1), _random_lower(rng, t)]
     if constant_mean:
         parts.append(rng.normal(scale=0.1, size=t))
-    bounds = _bounds(d, t, constant_mean)
+    bounds = _bounds(d, t, constant_mean, bounded)
     low = np.array([-np.inf if b[0] is None else b[0] for b in bounds])
     high = np.array([np.inf if b[1] is None else b[1] for b in bounds])
     vector: NDArray[np.float64] = np.clip(np.concatenate(parts), low, high)

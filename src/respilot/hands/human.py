@@ -4,7 +4,7 @@ The operator side of the data path. When a :class:`~respilot.frames.HandFrame` c
 angles, keypoint-based retargeters get their keypoints from this model; synthetic operators, the
 benchmark trajectory and (later) calibration use it to make hands of any size.
 
-Geometry (FACTS.md section 6, Buchholz, Armstrong & Goldstein 1992): bone lengths are fractions of
+Geometry (Buchholz, Armstrong & Goldstein 1992): bone lengths are fractions of
 hand length ``HL`` (wrist crease to middle fingertip) and breadth ``HB`` (across the MCP knuckles).
 The carpometacarpal (CMC) row lies 0.073 HL distal of the wrist; each finger metacarpal runs from its
 CMC (lateral offset given per digit) to its MCP with the longitudinal and lateral components whose
@@ -29,7 +29,7 @@ from respilot.errors import InvalidInputError
 from respilot.frames import N_KEYPOINTS
 from respilot.glove import DIGITS, HUMAN_RANGE_RAD, N_GLOVE_ANGLES
 
-# Fractions of hand length / breadth (FACTS.md section 6).
+# Fractions of hand length / breadth (Buchholz, Armstrong & Goldstein 1992).
 _CMC_ROW_HL = 0.073
 _CMC_LATERAL_HB = {"thumb": 0.196, "index": 0.126, "middle": 0.0, "ring": -0.129, "pinky": -0.223}
 # (longitudinal [HL], lateral [HB]) components of each finger metacarpal.

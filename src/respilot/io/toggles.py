@@ -1,406 +1,46 @@
 """Fingertip-constraint toggles: foot-pedal or key presses in, the constrained set R_c out.
 
 The operator taps a foot pedal (one per finger: index, middle, ring) to add or remove that finger's
-fingertip vector from R_c. A :class:`ToggleSource` turns presses into :class:`ToggleEvent` s, and
-:class:`ConstraintToggles` folds them into the current set, which the retargeter reads every frame.
-
-Sources:
-
-* :class:`ScriptedToggles`: a fixed list of events, for tests and replays.
-* :class:`TerminalToggles`: single key presses in a terminal (``1``/``2``/``3``), read by a background
-  thread; for development without a pedal.
-* :class:`EvdevToggles`: a Linux input device (``/dev/input/eventN``) read directly, e.g. the iKKEGOL
-  USB triple pedal, which enumerates as an HID keyboard sending ``a``/``b``/``c`` by default.
-  :func:`find_pedal_devices` lists likely candidates.
-
-All live sources time-stamp events on ``time.monotonic()``'s clock, so ``poll(time.monotonic())`` returns
-everything that has happened so far. Unix only (``termios``, ``fcntl``, ``select`` on pipes).
+fingertip vector from R_c. Events and R_c: :mod:`respilot.io.toggle_events`; the live sources (keys in a
+terminal, a Linux input device): :mod:`respilot.io.devices`. This module is their common face.
 """
 
-from __future__ import annotations
+from respilot.io.devices import (
+    DEFAULT_PEDAL_KEY_CODES,
+    DEFAULT_TERMINAL_KEYS,
+    EV_KEY,
+    EVIOCGRAB,
+    EVIOCSCLOCKID,
+    INPUT_EVENT,
+    KEY_AUTOREPEAT,
+    KEY_PRESS,
+    KEY_RELEASE,
+    PEDAL_NAME_HINTS,
+    EvdevToggles,
+    InputDeviceError,
+    TerminalToggles,
+    find_pedal_devices,
+)
+from respilot.io.toggle_events import DEFAULT_FINGERS, ConstraintToggles, ScriptedToggles, ToggleEvent, ToggleSource
 
-import atexit
-import codecs
-import errno
-import math
-import os
-import select
-import struct
-import sys
-import threading
-import time
-from abc import ABC, abstractmethod
-from collections import deque
-from collections.abc import Callable, Iterable, Mapping
-from dataclasses import dataclass
-from pathlib import Path
-from types import TracebackType
-from typing import IO, Any, Protocol, runtime_checkable
-
-from respilot.errors import InvalidInputError, RespilotError, UnknownNameError
-
-DEFAULT_FINGERS: tuple[str, ...] = ("index", "middle", "ring")
-DEFAULT_TERMINAL_KEYS: Mapping[str, str] = {"1": "index", "2": "middle", "3": "ring"}
-# The iKKEGOL triple pedal's factory keys: KEY_A, KEY_B, KEY_C (linux/input-event-codes.h).
-DEFAULT_PEDAL_KEY_CODES: Mapping[int, str] = {30: "index", 48: "middle", 46: "ring"}
-
-PEDAL_NAME_HINTS: tuple[str, ...] = ("pedal", "foot", "footswitch", "pcsensor", "ikkegol")
-
-# struct input_event from linux/input.h: struct timeval (two native longs), __u16 type, __u16 code,
-# __s32 value. 24 bytes on 64-bit Linux, 16 bytes on 32-bit.
-INPUT_EVENT = struct.Struct("@llHHi")
-EV_KEY = 1
-KEY_PRESS, KEY_RELEASE, KEY_AUTOREPEAT = 1, 0, 2
-EVIOCGRAB = 0x40044590  # _IOW('E', 0x90, int)
-EVIOCSCLOCKID = 0x400445A0  # _IOW('E', 0xa0, int)
-_CLOCK_MONOTONIC = 1  # Linux clockid_t; the clock behind time.monotonic()
-
-
-class InputDeviceError(RespilotError, OSError):
-    """An input device (foot pedal) that cannot be opened, grabbed or read; the message names the path."""
-
-
-@dataclass(frozen=True)
-class ToggleEvent:
-    """One press of a toggle key or pedal."""
-
-    timestamp_s: float  # when the key went down, on the source's clock (time.monotonic() for live sources)
-    finger: str
-    source: str  # "scripted", "terminal", "evdev:/dev/input/event5"
-
-
-@runtime_checkable
-class ToggleSource(Protocol):
-    """Something that produces toggle events."""
-
-    def poll(self, now_s: float) -> list[ToggleEvent]:
-        """The events that happened up to ``now_s``, oldest first; each is returned once."""
-        ...
-
-    def close(self) -> None:
-        """Release the source (thread, device, terminal mode); idempotent."""
-        ...
-
-
-def _take_due(pending: deque[ToggleEvent], now_s: float) -> list[ToggleEvent]:
-    """Pop the events at the front of ``pending`` whose time has come (order of arrival is kept)."""
-    due = []
-    while pending and pending[0].timestamp_s <= now_s:
-        due.append(pending.popleft())
-    return due
-
-
-class _ContextManager(ABC):
-    """``with source:`` closes the source on exit."""
-
-    @abstractmethod
-    def close(self) -> None:
-        """Release the source."""
-
-    def __enter__(self) -> Any:
-        return self
-
-    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None, traceback: TracebackType | None) -> None:
-        self.close()
-
-
-class ScriptedToggles(_ContextManager):
-    """A fixed list of events (``ToggleEvent`` s or ``(timestamp_s, finger)`` pairs), sorted by time."""
-
-    def __init__(self, events: Iterable[ToggleEvent | tuple[float, str]]) -> None:
-        parsed = []
-        for event in events:
-            if not isinstance(event, ToggleEvent):
-                try:
-                    timestamp_s, finger = event
-                except (TypeError, ValueError):
-                    raise InvalidInputError(f"a scripted toggle must be (timestamp_s, finger), got {event!r}") from None
-                event = ToggleEvent(float(timestamp_s), str(finger), "scripted")
-            if not math.isfinite(event.timestamp_s):
-                raise InvalidInputError(f"scripted toggle at a non-finite time: {event!r}")
-            parsed.append(event)
-        self._pending = deque(sorted(parsed, key=lambda e: e.timestamp_s))  # stable: ties keep their order
-
-    @property
-    def remaining(self) -> int:
-        """How many events have not been returned yet."""
-        return len(self._pending)
-
-    def poll(self, now_s: float) -> list[ToggleEvent]:
-        return _take_due(self._pending, now_s)
-
-    def close(self) -> None:
-        pass
-
-
-class TerminalToggles(_ContextManager):
-    """Key presses in a terminal, mapped to fingers; unknown keys are ignored.
-
-    A daemon thread reads characters from ``stream`` (default ``sys.stdin``) and stamps each with
-    ``clock()`` when it is read. If the stream is a TTY it is put in cbreak mode (keys arrive without
-    Enter and are not echoed; Ctrl-C still works) and restored by :meth:`close`, or at interpreter exit
-    if ``close`` is never called (not on SIGKILL). The stream itself is not closed. :meth:`poll` never
-    blocks. Streams with a file descriptor are watched with ``select`` and :meth:`close` stops the thread
-    at once; a stream without one (``io.StringIO``) is read with ``read(1)`` until its end.
-    """
-
-    def __init__(
-        self,
-        keys: Mapping[str, str] | None = None,
-        stream: IO[str] | None = None,
-        clock: Callable[[], float] = time.monotonic,
-    ) -> None:
-        self.keys = dict(DEFAULT_TERMINAL_KEYS if keys is None else keys)
-        for key in self.keys:
-            if not isinstance(key, str) or len(key) != 1:
-                raise InvalidInputError(f"terminal toggle keys must be single characters, got {key!r}")
-        self._stream: IO[str] = sys.stdin if stream is None else stream
-        self._clock = clock
-        self._pending: deque[ToggleEvent] = deque()
-        self._lock = threading.Lock()
-        self._closed = False
-        self._saved_tty: list[Any] | None = None
-        try:
-            self._fd: int | None = self._stream.fileno()
-        except (AttributeError, OSError, ValueError):  # io.UnsupportedOperation is an OSError and ValueError
-            self._fd = None
-        self._wake_r, self._wake_w = os.pipe() if self._fd is not None else (-1, -1)
-        if self._fd is not None and os.isatty(self._fd):
-            self._enter_cbreak(self._fd)
-        self._thread = threading.Thread(target=self._run, name="respilot-terminal-toggles", daemon=True)
-        self._thread.start()
-
-    def _enter_cbreak(self, fd: int) -> None:
-        import termios
-        import tty
-
-        self._saved_tty = termios.tcgetattr(fd)
-        atexit.register(self._restore_tty)
-        tty.setcbreak(fd, termios.TCSANOW)
-
-    def _restore_tty(self) -> None:
-        if self._saved_tty is None or self._fd is None:
-            return
-        import termios
-
-        try:
-            termios.tcsetattr(self._fd, termios.TCSADRAIN, self._saved_tty)
-        except (termios.error, OSError):  # the terminal is gone
-            pass
-        self._saved_tty = None
-        atexit.unregister(self._restore_tty)
-
-    def _keys_read(self, text: str) -> None:
-        timestamp_s = self._clock()
-        events = [ToggleEvent(timestamp_s, self.keys[c], "terminal") for c in text if c in self.keys]
-        if events:
-            with self._lock:
-                self._pending.extend(events)
-
-    def _run(self) -> None:
-        if self._fd is None:
-            while not self._closed:
-                try:
-                    text = self._stream.read(1)
-                except (OSError, ValueError):  # closed under us
-                    return
-                if not text:
-                    return
-                self._keys_read(text)
-            return
-        encoding = getattr(self._stream, "encoding", None) or "utf-8"
-        decoder = codecs.getincrementaldecoder(encoding)(errors="replace")
-        while True:
-            try:
-                ready, _, _ = select.select([self._fd, self._wake_r], [], [])
-            except (OSError, ValueError):
-                return
-            if self._wake_r in ready:
-                return
-            try:
-                data = os.read(self._fd, 1024)
-            except BlockingIOError:
-                continue
-            except OSError:
-                return
-            if not data:  # end of stream
-                return
-            self._keys_read(decoder.decode(data))
-
-    @property
-    def running(self) -> bool:
-        """Whether the reader thread is still reading (False after close or at the end of the stream)."""
-        return self._thread.is_alive()
-
-    def poll(self, now_s: float) -> list[ToggleEvent]:
-        with self._lock:
-            return _take_due(self._pending, now_s)
-
-    def close(self) -> None:
-        if self._closed:
-            return
-        self._closed = True
-        if self._fd is not None:
-            os.write(self._wake_w, b"x")
-            self._thread.join(timeout=1.0)
-            os.close(self._wake_r)
-            os.close(self._wake_w)
-        self._restore_tty()
-
-
-class EvdevToggles(_ContextManager):
-    """A Linux input device (``/dev/input/eventN``) read directly: key presses mapped to fingers.
-
-    Only ``EV_KEY`` events with value 1 (press) count; releases (0), autorepeats (2), unmapped key codes
-    and other event types (``EV_SYN``, ``EV_MSC``, ...) are ignored. ``key_codes`` maps Linux key codes to
-    fingers (default: the iKKEGOL pedal's factory ``KEY_A``/``KEY_B``/``KEY_C``). ``grab=True`` takes the
-    device exclusively (``EVIOCGRAB``) so pedal presses do not also type into other windows.
-
-    Timestamps: the device is asked (``EVIOCSCLOCKID``) to stamp events with ``CLOCK_MONOTONIC``, the clock
-    of ``time.monotonic()``, and the kernel's stamps are used as they are (``kernel_clock ==
-    "monotonic"``). If that fails (old kernel, or a FIFO or file of recorded ``input_event`` s, as in tests),
-    the stamps are taken as the kernel default ``CLOCK_REALTIME`` and shifted onto the monotonic clock by the
-    wall-minus-monotonic offset measured when they are read (``kernel_clock == "realtime"``).
-
-    Any file of ``struct input_event`` records can be read, e.g. a capture made with
-    ``cat /dev/input/event5 > pedal.bin`` (its realtime stamps are then shifted as above).
-    """
-
-    def __init__(self, device_path: str | Path, key_codes: Mapping[int, str] | None = None, *, grab: bool = False) -> None:
-        self.device_path = Path(device_path)
-        self.key_codes = dict(DEFAULT_PEDAL_KEY_CODES if key_codes is None else key_codes)
-        self.source = f"evdev:{self.device_path}"
-        self._pending: deque[ToggleEvent] = deque()
-        self._partial = b""
-        self._grabbed = False
-        try:
-            self._fd: int | None = os.open(self.device_path, os.O_RDONLY | os.O_NONBLOCK | os.O_CLOEXEC)
-        except FileNotFoundError as exc:
-            raise InputDeviceError(
-                exc.errno,
-                f"no input device {str(self.device_path)!r}; is the pedal plugged in? Candidates are listed by "
-                "find_pedal_devices() or `ls /dev/input/by-id/`",
-            ) from exc
-        except PermissionError as exc:
-            raise InputDeviceError(
-                exc.errno,
-                f"permission denied opening {str(self.device_path)!r}; add your user to the 'input' group "
-                "(`sudo usermod -aG input $USER`, then log in again) or install a udev rule for the pedal",
-            ) from exc
-        except OSError as exc:
-            raise InputDeviceError(exc.errno, f"cannot open input device {str(self.device_path)!r}: {exc.strerror}") from exc
-        import fcntl
-
-        try:
-            fcntl.ioctl(self._fd, EVIOCSCLOCKID, struct.pack("@i", _CLOCK_MONOTONIC))
-            self.kernel_clock = "monotonic"
-        except OSError:
-            self.kernel_clock = "realtime"
-        if grab:
-            try:
-                fcntl.ioctl(self._fd, EVIOCGRAB, 1)
-            except OSError as exc:
-                os.close(self._fd)
-                self._fd = None
-                hint = " (another program has grabbed it)" if exc.errno == errno.EBUSY else ""
-                raise InputDeviceError(
-                    exc.errno, f"cannot grab input device {str(self.device_path)!r}: {exc.strerror}{hint}"
-                ) from exc
-            self._grabbed = True
-
-    def _read_available(self) -> bytes:
-        assert self._fd is not None
-        chunks = []
-        while True:
-            try:
-                data = os.read(self._fd, 64 * INPUT_EVENT.size)
-            except BlockingIOError:  # nothing more for now
-                break
-            except OSError as exc:
-                if exc.errno == errno.ENODEV:
-                    raise InputDeviceError(exc.errno, f"input device {str(self.device_path)!r} was disconnected") from exc
-                raise InputDeviceError(exc.errno, f"cannot read input device {str(self.device_path)!r}: {exc.strerror}") from exc
-            if not data:  # end of a file, or a FIFO without a writer
-                break
-            chunks.append(data)
-        return b"".join(chunks)
-
-    def poll(self, now_s: float) -> list[ToggleEvent]:
-        if self._fd is not None:
-            data = self._partial + self._read_available()
-            whole = len(data) - len(data) % INPUT_EVENT.size
-            self._partial = data[whole:]
-            offset_s = 0.0 if self.kernel_clock == "monotonic" else time.time() - time.monotonic()
-            for sec, usec, type_, code, value in INPUT_EVENT.iter_unpack(data[:whole]):
-                if type_ != EV_KEY or value != KEY_PRESS:
-                    continue
-                finger = self.key_codes.get(code)
-                if finger is not None:
-                    self._pending.append(ToggleEvent(sec + usec * 1e-6 - offset_s, finger, self.source))
-        return _take_due(self._pending, now_s)
-
-    def close(self) -> None:
-        if self._fd is None:
-            return
-        if self._grabbed:
-            import fcntl
-
-            try:
-                fcntl.ioctl(self._fd, EVIOCGRAB, 0)
-            except OSError:  # unplugged; closing releases the grab anyway
-                pass
-        os.close(self._fd)
-        self._fd = None
-
-    def __del__(self) -> None:
-        fd = getattr(self, "_fd", None)
-        if fd is not None:
-            os.close(fd)
-
-
-def find_pedal_devices(by_id_dir: str | Path = "/dev/input/by-id") -> list[Path]:
-    """Keyboard event devices whose name suggests a foot pedal, e.g.
-    ``/dev/input/by-id/usb-PCsensor_FootSwitch-event-kbd``; sorted, empty if there are none."""
-    directory = Path(by_id_dir)
-    try:
-        entries = sorted(directory.glob("*-event-kbd"))
-    except OSError:
-        return []
-    return [entry for entry in entries if any(hint in entry.name.lower() for hint in PEDAL_NAME_HINTS)]
-
-
-class ConstraintToggles:
-    """The constrained fingertip set R_c: each toggle event adds its finger if absent, removes it if present."""
-
-    def __init__(self, fingers: Iterable[str] = DEFAULT_FINGERS, initial: Iterable[str] = ()) -> None:
-        self.fingers: tuple[str, ...] = tuple(dict.fromkeys(fingers))
-        initial = tuple(initial)
-        for finger in initial:
-            self._check(finger)
-        self._active = frozenset(initial)
-        self._history: list[tuple[ToggleEvent, frozenset[str]]] = []
-
-    def _check(self, finger: str) -> None:
-        if finger not in self.fingers:
-            raise UnknownNameError("finger", finger, self.fingers)
-
-    @property
-    def active(self) -> frozenset[str]:
-        """The fingers currently constrained."""
-        return self._active
-
-    @property
-    def history(self) -> list[tuple[ToggleEvent, frozenset[str]]]:
-        """Every toggle applied so far, with the set after it (a copy)."""
-        return list(self._history)
-
-    def apply(self, events: Iterable[ToggleEvent]) -> list[ToggleEvent]:
-        """Apply ``events`` in order and return them. An unknown finger raises UnknownNameError before any
-        event is applied."""
-        events = list(events)
-        for event in events:
-            self._check(event.finger)
-        for event in events:
-            self._active = self._active ^ {event.finger}
-            self._history.append((event, self._active))
-        return events
+__all__ = [
+    "DEFAULT_FINGERS",
+    "DEFAULT_PEDAL_KEY_CODES",
+    "DEFAULT_TERMINAL_KEYS",
+    "EVIOCGRAB",
+    "EVIOCSCLOCKID",
+    "EV_KEY",
+    "INPUT_EVENT",
+    "KEY_AUTOREPEAT",
+    "KEY_PRESS",
+    "KEY_RELEASE",
+    "PEDAL_NAME_HINTS",
+    "ConstraintToggles",
+    "EvdevToggles",
+    "InputDeviceError",
+    "ScriptedToggles",
+    "TerminalToggles",
+    "ToggleEvent",
+    "ToggleSource",
+    "find_pedal_devices",
+]

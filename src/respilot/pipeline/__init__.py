@@ -1,27 +1,39 @@
-"""The real-time teleoperation pipeline: Algorithm 2, the control-rate filter, safety and the loop.
+"""The real-time teleoperation pipeline: Algorithm 2, the retargeting worker, the control loop, safety.
 
-source --HandFrame--> Pipeline (toggles -> HKVM -> residual GP -> constraints) --q_c-->
-Controller (exponential filter at the control rate, stale-input hold, speed limit) --command--> sink
+source --HandFrame--> worker (Pipeline: toggles -> retargeter -> constraints) --q_c--> Controller
+(exponential filter at the control rate, stale-input hold, speed limit) --command--> sink
+
+The control loop (:class:`LoopRunner`) ticks on its own clock and never waits for a solve: on the wall
+clock the pipeline runs on a worker thread, the newest frame wins and dropped frames are counted.
 """
 
 from respilot.pipeline.controller import Command, Controller, ControllerConfig
 from respilot.pipeline.core import Pipeline, PipelineResult, StageTimings
 from respilot.pipeline.filter import ExponentialFilter
-from respilot.pipeline.runner import LoopRunner, RecordedFrames, RunStats
-from respilot.pipeline.sinks import InMemorySink, RecordingSink, load_command_recording
+from respilot.pipeline.latency import LatencyHistogram
+from respilot.pipeline.loop import FrameSource, LoopRunner, RecordedFrames, RunStats
+from respilot.pipeline.sinks import CommandSink, InMemorySink, RecordingSink, load_command_recording
+from respilot.pipeline.worker import InlineWorker, RetargetingWorker, ThreadedWorker, WorkerOutput
 
 __all__ = [
     "Command",
+    "CommandSink",
     "Controller",
     "ControllerConfig",
     "ExponentialFilter",
+    "FrameSource",
     "InMemorySink",
+    "InlineWorker",
+    "LatencyHistogram",
     "LoopRunner",
     "Pipeline",
     "PipelineResult",
     "RecordedFrames",
     "RecordingSink",
+    "RetargetingWorker",
     "RunStats",
     "StageTimings",
+    "ThreadedWorker",
+    "WorkerOutput",
     "load_command_recording",
 ]

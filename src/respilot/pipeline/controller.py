@@ -1,14 +1,14 @@
 """The control side of teleoperation: the latest q_c, filtered at the control rate, made safe to send.
 
-Frames arrive at the input rate and go through :class:`~respilot.pipeline.core.Pipeline`; the
-controller ticks at the control rate (300 Hz by default): each tick moves q_target toward the latest
-q_c with the exponential filter, optionally limits each joint's change per tick, and holds the last
-command when the input has gone stale. Every command is finite and inside the joint limits.
+The control loop ticks at the control rate (300 Hz by default), on its own clock, whether or not a new
+q_c has arrived: each tick moves q_target toward the latest q_c with the exponential filter, optionally
+limits each joint's change per tick, and holds the last command when the input has gone stale. Staleness
+is judged on the control clock only: how long ago (control time) the frame behind the latest q_c was
+received. Every command is finite and inside the joint limits.
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -16,11 +16,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from respilot.errors import ConfigError
-from respilot.frames import HandFrame
-from respilot.io.toggles import ToggleEvent
+from respilot.hands.robot import RobotHand
 from respilot.optim.report import Status
-from respilot.pipeline.core import Pipeline, PipelineResult
+from respilot.pipeline.core import PipelineResult
 from respilot.pipeline.filter import ExponentialFilter
+
+__all__ = ["Command", "Controller", "ControllerConfig"]
 
 
 @dataclass(frozen=True)
@@ -28,7 +29,7 @@ class ControllerConfig:
     """Attributes:
     control_rate_hz: how often :meth:`Controller.tick` is called (the paper: 300).
     filter_alpha: exponential filter weight per tick (the paper: 0.01 at 300 Hz).
-    stale_timeout_s: with no new frame for this long the command is held (status ``stale``).
+    stale_timeout_s: with no new q_c for this long (control clock) the command is held (status ``stale``).
     max_joint_speed_rad_s: optional per-joint speed limit of the command (None: the filter alone).
     """
 
@@ -38,9 +39,9 @@ class ControllerConfig:
     max_joint_speed_rad_s: float | None = None
 
     def __post_init__(self) -> None:
-        if not self.control_rate_hz > 0:
+        if not (np.isfinite(self.control_rate_hz) and self.control_rate_hz > 0):
             raise ConfigError(f"control_rate_hz must be positive, got {self.control_rate_hz}")
-        if not self.stale_timeout_s > 0:
+        if not (np.isfinite(self.stale_timeout_s) and self.stale_timeout_s > 0):
             raise ConfigError(f"stale_timeout_s must be positive, got {self.stale_timeout_s}")
         if self.max_joint_speed_rad_s is not None and not self.max_joint_speed_rad_s > 0:
             raise ConfigError(f"max_joint_speed_rad_s must be positive or None, got {self.max_joint_speed_rad_s}")
@@ -64,16 +65,15 @@ class Command(NamedTuple):
 
 
 class Controller:
-    """Pipeline results in, filtered safe commands out at the control rate."""
+    """Pipeline results in (at the input rate), filtered safe commands out (at the control rate)."""
 
-    def __init__(self, pipeline: Pipeline, config: ControllerConfig | None = None) -> None:
-        self.pipeline = pipeline
+    def __init__(self, hand: RobotHand, config: ControllerConfig | None = None) -> None:
+        self.hand = hand
         self.config = config if config is not None else ControllerConfig()
-        hand = pipeline.hand
         self.filter = ExponentialFilter(self.config.filter_alpha, hand.clip(np.zeros(hand.n_joints)))
         self._latest_q_c = self.filter.value
         self._latest: PipelineResult | None = None
-        self._last_frame_s: float | None = None
+        self._received_s: float | None = None
         self._max_step = (
             None if self.config.max_joint_speed_rad_s is None else self.config.max_joint_speed_rad_s / self.config.control_rate_hz
         )
@@ -83,36 +83,34 @@ class Controller:
         """The latest pipeline result."""
         return self._latest
 
-    def on_frame(
-        self, frame: HandFrame, toggle_events: Iterable[ToggleEvent] = (), *, received_s: float | None = None
-    ) -> PipelineResult:
-        """Run the pipeline on a new frame (``received_s``: control-clock arrival time, for staleness)."""
-        result = self.pipeline.compute_desired_q(frame, toggle_events)
+    def update(self, result: PipelineResult, *, received_s: float) -> None:
+        """Take a new q_c; ``received_s`` is when its frame arrived, on the control clock."""
+        if not np.isfinite(received_s):
+            raise ConfigError(f"received_s must be a finite control-clock time, got {received_s}")
+        q_c = np.asarray(result.q_c, dtype=np.float64)
+        if q_c.shape == (self.hand.n_joints,) and np.isfinite(q_c).all():
+            self._latest_q_c = self.hand.clip(q_c)
         self._latest = result
-        self._latest_q_c = result.q_c
-        self._last_frame_s = frame.timestamp_s if received_s is None else received_s
-        return result
+        self._received_s = received_s
 
     def tick(self, now_s: float) -> Command:
         """One control tick at control-clock time ``now_s``."""
-        hand = self.pipeline.hand
-        if self._last_frame_s is None or now_s - self._last_frame_s > self.config.stale_timeout_s:
-            waited = "no frame yet" if self._last_frame_s is None else f"no frame for {now_s - self._last_frame_s:.3f} s"
+        if self._received_s is None or now_s - self._received_s > self.config.stale_timeout_s:
+            waited = "no frame yet" if self._received_s is None else f"no frame for {now_s - self._received_s:.3f} s"
             return Command(now_s, self.filter.hold(), Status.STALE, f"input stale ({waited}); holding the last command")
         previous = self.filter.value
         target = self.filter.tick(self._latest_q_c)
         if self._max_step is not None:
             target = previous + np.clip(target - previous, -self._max_step, self._max_step)
             self.filter.reset(target)
-        target = hand.clip(target)
+        target = self.hand.clip(target)
         status, message = Status.CONVERGED, ""
         if self._latest is not None and self._latest.status not in (Status.CONVERGED, Status.ROUNDOFF):
             status, message = self._latest.status, self._latest.message
         return Command(now_s, target, status, message)
 
     def reset(self) -> None:
-        self.pipeline.reset()
         self.filter.reset()
         self._latest_q_c = self.filter.value
         self._latest = None
-        self._last_frame_s = None
+        self._received_s = None

@@ -1,13 +1,14 @@
 """Algorithm 2 of the paper (ComputeDesiredQ): one operator frame in, one safe q_c out.
 
     1. update R_c from the toggle events (pedals, keys) that arrived since the last frame
-    2. q_o* = HKVM(frame)                                  (warm-started)
-    3. q_d[f] = a(V(q_o*[f]) + xi_f*)  for every finger     (Res-GP; skipped for a plain base retargeter)
-    4. q_c = constraint projection of q_d onto R_c          (warm-started)
+    2. q_d = retargeter(frame)          (a base, or a base plus a residual: Res-GP is HKVM + residual GPs)
+    3. q_c = constraint projection of q_d onto R_c                      (warm-started)
 
-Every result carries per-stage timings and the toggles it applied. Safety: whatever a stage does, q_c
-is finite and inside the joint limits; if a stage raises or returns something unusable, the last safe
-q_c is held and the result says why.
+Every result carries per-stage timings (the retargeter reports how much of its time was its residual, so
+base and residual are timed apart without looking at its type) and the toggles it applied. Safety:
+whatever a stage does, q_c is finite and inside the joint limits; if a stage raises (any exception: a
+respilot error, a numpy or torch one) or returns something unusable, the last safe q_c is held and the
+result says why, with the exception's type and the frame's time.
 """
 
 from __future__ import annotations
@@ -20,12 +21,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from respilot.constraints import ConstraintProjector
-from respilot.errors import RespilotError
 from respilot.frames import HandFrame
 from respilot.io.toggles import ConstraintToggles, ToggleEvent
 from respilot.optim.report import Status
-from respilot.retarget.base import Retargeter, glove_angles_of
-from respilot.retarget.residual import ResGPRetargeter
+from respilot.retarget.base import Retargeter
+
+__all__ = ["Pipeline", "PipelineResult", "StageTimings"]
 
 
 class StageTimings(NamedTuple):
@@ -48,9 +49,9 @@ class PipelineResult(NamedTuple):
         constrained: R_c after this frame's toggles.
         toggles: the toggle events applied with this frame.
         timings: per-stage wall times.
-        frame_timestamp_s: the frame's timestamp.
+        frame_timestamp_s: the frame's timestamp (source clock).
         constraint_residual_m: largest constraint violation after the projection (0 with R_c empty).
-        q_d: (n,) the configuration before the constraint projection (HKVM + residual).
+        q_d: (n,) the configuration before the constraint projection (the retargeter's output).
     """
 
     q_c: NDArray[np.float64]
@@ -68,11 +69,10 @@ _OK = (Status.CONVERGED, Status.ROUNDOFF)
 
 
 class Pipeline:
-    """ComputeDesiredQ: toggles, base retargeter, residual, constraints, safety.
+    """ComputeDesiredQ: toggles, retargeter, constraints, safety.
 
     Args:
-        retargeter: a :class:`ResGPRetargeter` (the method; HKVM and residual are timed separately) or
-            any other retargeter (used as the base, no residual stage).
+        retargeter: any retargeter (a base, or a base plus a residual).
         projector: the constraint projection (its hand must be the retargeter's).
         toggles: the R_c state; a new one with nothing constrained by default.
     """
@@ -96,46 +96,46 @@ class Pipeline:
         self._safe_q = self.hand.clip(np.zeros(self.hand.n_joints))
 
     def compute_desired_q(self, frame: HandFrame, toggle_events: Iterable[ToggleEvent] = ()) -> PipelineResult:
-        """Run Algorithm 2 on one frame."""
+        """Run Algorithm 2 on one frame; never raises for what a stage does (the result says what went wrong)."""
         clock = time.perf_counter
         start = clock()
-        applied = tuple(self.toggles.apply(toggle_events))
-        constrained = self.toggles.active
-        after_toggles = clock()
         status, message = Status.CONVERGED, ""
-        residual_m = 0.0
-        q_d = self._safe_q
-        base_end = residual_end = after_toggles
+        applied: tuple[ToggleEvent, ...] = ()
+        residual_m, base_ms, residual_ms = 0.0, 0.0, 0.0
+        q_d, q_c = self._safe_q, self._safe_q
+        after_toggles = after_retarget = start
+        stage = "toggles"
         try:
-            if isinstance(self.retargeter, ResGPRetargeter):
-                base = self.retargeter.hkvm.retarget(frame)
-                base_end = clock()
-                q_d = self.retargeter.residual_configuration(base.q, glove_angles_of(frame))
-                q_d = self.hand.clip(q_d)
-            else:
-                base = self.retargeter.retarget(frame)
-                base_end = clock()
-                q_d = base.q
-            residual_end = clock()
-            if base.status not in _OK:
-                status, message = base.status, f"base retargeter: {base.message or base.status}"
-            projected = self.projector.project(q_d, constrained)
+            applied = tuple(self.toggles.apply(toggle_events))
+            after_toggles = after_retarget = clock()
+            stage = "retargeter"
+            result = self.retargeter.retarget(frame)
+            after_retarget = clock()
+            retarget_ms = (after_retarget - after_toggles) * 1e3
+            residual_ms = min(max(result.residual_ms, 0.0), retarget_ms)
+            base_ms = retarget_ms - residual_ms
+            q_d = result.q
+            if result.status not in _OK:
+                status, message = result.status, f"retargeter: {result.message or result.status}"
+            stage = "constraints"
+            projected = self.projector.project(q_d, self.toggles.active)
             residual_m = projected.residual_m
             if projected.status not in _OK and status in _OK:
                 status, message = projected.status, f"constraints: {projected.message or projected.status}"
             q_c = projected.q
-        except RespilotError as error:
-            q_c, status, message = self._safe_q, Status.HELD, f"{type(error).__name__}: {error}"
-            base_end = residual_end = max(base_end, residual_end)
+        except Exception as error:  # any stage, any exception: hold the last safe command and say why
+            q_c, status = self._safe_q, Status.HELD
+            message = f"{stage}: {type(error).__name__} at frame t={frame.timestamp_s:.3f} s: {error}"
         end = clock()
         if not (np.isfinite(q_c).all() and (q_c >= self.hand.lower_rad).all() and (q_c <= self.hand.upper_rad).all()):
             q_c, status, message = self._safe_q, Status.HELD, "a stage returned a non-finite or out-of-limit configuration"
         self._safe_q = q_c.copy()
         timings = StageTimings(
             toggles_ms=(after_toggles - start) * 1e3,
-            base_ms=(base_end - after_toggles) * 1e3,
-            residual_ms=(residual_end - base_end) * 1e3,
-            constraint_ms=(end - residual_end) * 1e3,
+            base_ms=base_ms,
+            residual_ms=residual_ms,
+            constraint_ms=(end - after_retarget) * 1e3,
             total_ms=(end - start) * 1e3,
         )
+        constrained = self.toggles.active
         return PipelineResult(q_c.copy(), status, message, constrained, applied, timings, frame.timestamp_s, residual_m, q_d)

@@ -31,139 +31,23 @@ limits at the start). Joints of fingers without a fingertip keypoint keep their 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field, fields, replace
-from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
 
+from respilot.config.baselines import IKConfig, IKNewtonOptions
+from respilot.config.load import validated
 from respilot.errors import ConfigError
 from respilot.frames import HandFrame, keypoint_index
 from respilot.hands.human import HumanHand
 from respilot.hands.robot import RobotHand
 from respilot.optim import BoxNewton, SolveReport
-from respilot.retarget.base import Retargeter, RetargetResult, Status
-from respilot.retarget.presets import PresetConfig, check_keys, preset_body
+from respilot.retarget.base import RetargetResult, Status, WarmStartedRetargeter
 
 __all__ = ["IKConfig", "IKNewtonOptions", "IKObjective", "IKRetargeter"]
 
-REGULARIZATION_TARGETS = ("previous", "zero")
 # Worst first: the status reported for a frame whose fingers were solved separately.
 _SEVERITY = (Status.HELD, Status.TIMEOUT, Status.MAX_EVALS, Status.ROUNDOFF, Status.CONVERGED)
-
-
-@dataclass(frozen=True)
-class IKNewtonOptions:
-    """Stopping rules of the projected Newton solver (see :class:`respilot.optim.BoxNewton`).
-
-    The cost is in m^2 (squared tip error): ``decrease_tol`` 1e-12 m^2 stops when the remaining
-    improvement is below a micrometre of tip error, ``gradient_tol`` is in m^2/rad.
-    """
-
-    decrease_tol: float = 1e-12
-    gradient_tol: float = 1e-10
-    max_evals: int = 30
-
-
-@dataclass(frozen=True)
-class IKConfig(PresetConfig):
-    """IK baseline settings; :meth:`from_preset` / :meth:`from_yaml` read them from a YAML preset.
-
-    Attributes:
-        regularization: weight lambda of ``||q_f - q_f_ref||^2`` [m^2/rad^2]; must be > 0 unless the
-            hand's fingers are never redundant (the Allegro's are: four joints, three coordinates).
-        regularize_toward: ``"previous"`` (q_ref = the warm start, i.e. the previous output; a proximal
-            term without steady-state bias) or ``"zero"`` (q_ref = 0; a constant pull toward the open hand).
-        time_budget_ms: per-frame solver time cap [ms] or None.
-        newton: stopping rules of the solver.
-        separate_solves: solve each finger as its own problem (the paper's formulation, done literally;
-            about four times the kinematics work) instead of all fingers in one block-diagonal solve.
-        human_hand_length_m, human_hand_breadth_m: the human model used for frames that carry only
-            glove angles.
-        human_origin_m: where the human's canonical origin (the wrist) sits in the robot's palm frame
-            [m]; None (the preset): at the robot keypoint that the hand description pairs with the
-            human wrist (the Allegro's virtual wrist, 0.095 m below the palm origin), so the two palms
-            are aligned wrist to wrist; (0, 0, 0) puts the human wrist at the palm frame's origin.
-    """
-
-    PRESET: ClassVar[str] = "ik"
-
-    regularization: float = 1e-4
-    regularize_toward: str = "previous"
-    time_budget_ms: float | None = 100.0
-    newton: IKNewtonOptions = field(default_factory=IKNewtonOptions)
-    separate_solves: bool = False
-    human_hand_length_m: float = 0.19
-    human_hand_breadth_m: float = 0.085
-    human_origin_m: tuple[float, float, float] | None = None
-
-    def __post_init__(self) -> None:
-        if not (np.isfinite(self.regularization) and self.regularization >= 0):
-            raise ConfigError(f"IK regularization must be >= 0, got {self.regularization}")
-        if self.regularize_toward not in REGULARIZATION_TARGETS:
-            raise ConfigError(f"IK regularize_toward must be one of {REGULARIZATION_TARGETS}, got {self.regularize_toward!r}")
-        if self.time_budget_ms is not None and not self.time_budget_ms > 0:
-            raise ConfigError(f"IK time_budget_ms must be positive or null, got {self.time_budget_ms}")
-        if self.human_origin_m is not None and (len(self.human_origin_m) != 3 or not np.isfinite(self.human_origin_m).all()):
-            raise ConfigError(f"IK human_origin_m must be three finite numbers, got {self.human_origin_m}")
-        if self.newton.max_evals < 1:
-            raise ConfigError(f"IK newton max_evals must be >= 1, got {self.newton.max_evals}")
-
-    @classmethod
-    def from_dict(cls, raw: dict[str, Any], *, source: str = "<dict>") -> IKConfig:
-        raw = preset_body(raw, ("ik",), source)
-        allowed = {"regularization", "regularize_toward", "time_budget_ms", "newton", "separate_solves"}
-        check_keys(raw, allowed | {"human_hand", "human_origin_m"}, source)
-        kwargs: dict[str, Any] = {}
-        try:
-            if "regularization" in raw:
-                kwargs["regularization"] = float(raw["regularization"])
-            if "regularize_toward" in raw:
-                kwargs["regularize_toward"] = str(raw["regularize_toward"])
-            if "time_budget_ms" in raw:
-                kwargs["time_budget_ms"] = None if raw["time_budget_ms"] is None else float(raw["time_budget_ms"])
-            if "separate_solves" in raw:
-                kwargs["separate_solves"] = bool(raw["separate_solves"])
-            if "newton" in raw:
-                check_keys(raw["newton"], {f.name for f in fields(IKNewtonOptions)}, f"{source} newton")
-                newton: dict[str, Any] = raw["newton"]
-                defaults = IKNewtonOptions()
-                kwargs["newton"] = IKNewtonOptions(
-                    decrease_tol=float(newton.get("decrease_tol", defaults.decrease_tol)),
-                    gradient_tol=float(newton.get("gradient_tol", defaults.gradient_tol)),
-                    max_evals=int(newton.get("max_evals", defaults.max_evals)),
-                )
-            if "human_hand" in raw:
-                check_keys(raw["human_hand"], {"length_m", "breadth_m"}, f"{source} human_hand")
-                kwargs["human_hand_length_m"] = float(raw["human_hand"].get("length_m", 0.19))
-                kwargs["human_hand_breadth_m"] = float(raw["human_hand"].get("breadth_m", 0.085))
-            if raw.get("human_origin_m") is not None:
-                origin = tuple(float(v) for v in raw["human_origin_m"])
-                if len(origin) != 3:
-                    raise ConfigError(f"{source}: human_origin_m must be [x, y, z], got {raw['human_origin_m']}")
-                kwargs["human_origin_m"] = origin
-        except (TypeError, ValueError) as error:
-            if isinstance(error, ConfigError):
-                raise
-            raise ConfigError(f"{source}: malformed IK preset: {error}") from None
-        return cls(**kwargs)
-
-    def to_dict(self) -> dict[str, Any]:
-        """The preset form of this config (``from_dict(to_dict())`` gives it back)."""
-        return {
-            "method": "ik",
-            "regularization": self.regularization,
-            "regularize_toward": self.regularize_toward,
-            "time_budget_ms": self.time_budget_ms,
-            "separate_solves": self.separate_solves,
-            "newton": {f.name: getattr(self.newton, f.name) for f in fields(IKNewtonOptions)},
-            "human_hand": {"length_m": self.human_hand_length_m, "breadth_m": self.human_hand_breadth_m},
-            "human_origin_m": None if self.human_origin_m is None else list(self.human_origin_m),
-        }
-
-    def with_(self, **changes: Any) -> IKConfig:
-        """A copy with some fields changed (``config.with_(regularization=0.0)``)."""
-        return replace(self, **changes)
 
 
 class IKObjective:
@@ -264,14 +148,14 @@ class IKObjective:
         return value, gradient, hessian
 
 
-class IKRetargeter(Retargeter):
+class IKRetargeter(WarmStartedRetargeter):
     """Fingertip IK with warm start: ``retarget()`` starts at (and regularises toward) the previous output."""
 
     name = "ik"
+    config: IKConfig
 
     def __init__(self, hand: RobotHand, config: IKConfig | None = None) -> None:
-        super().__init__(hand)
-        self.config = config if config is not None else IKConfig.from_preset("ik")
+        super().__init__(hand, validated(config if config is not None else IKConfig()))
         self.fingers: tuple[str, ...] = tuple(f for f in hand.fingers if f in hand.fingertips)
         if not self.fingers:
             raise ConfigError(f"hand {hand.name!r} has no finger with a fingertip keypoint; the IK baseline needs one")
@@ -279,7 +163,7 @@ class IKRetargeter(Retargeter):
         self.human_tip_keypoints: tuple[str, ...] = tuple(hand.human_keypoint(name) for name in self.tip_keypoints)
         self._human_rows = np.array([keypoint_index(name) for name in self.human_tip_keypoints], dtype=np.intp)
         self._origin = self._human_origin(hand)
-        self.human_hand = HumanHand(self.config.human_hand_length_m, self.config.human_hand_breadth_m)
+        self.human_hand = HumanHand(self.config.human_hand.length_m, self.config.human_hand.breadth_m)
         lam = self.config.regularization
         self.objective = IKObjective(hand, self.fingers, regularization=lam)
         self._newton = self._solver(self.objective.variables)
@@ -330,6 +214,16 @@ class IKRetargeter(Retargeter):
         self._q_previous = q
         elapsed_ms = (time.perf_counter() - start) * 1e3
         return RetargetResult(q.copy(), status, cost, n_evals, elapsed_ms, message)
+
+    def solve_from(self, frame: HandFrame, q_init: NDArray[np.float64]) -> RetargetResult:
+        """Solve ``frame`` from ``q_init`` (and, with ``regularize_toward: previous``, regularised toward it);
+        the cost is the summed squared tip error, as :meth:`retarget`'s."""
+        start = time.perf_counter()
+        q, status, cost, n_evals, message = self._solve_frame(self.human_tips(frame), self.hand.clip(q_init), start)
+        return RetargetResult(q, status, cost, n_evals, (time.perf_counter() - start) * 1e3, message)
+
+    def restart_at(self, q: NDArray[np.float64]) -> None:
+        self._q_previous = self.hand.clip(np.asarray(q, dtype=np.float64))
 
     def solve(
         self, human_tips_m: NDArray[np.float64], q_init: NDArray[np.float64], *, start_s: float | None = None

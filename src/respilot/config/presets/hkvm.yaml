@@ -1,4 +1,5 @@
-# HKVM base retargeter (ResPilot paper eq. 1) with the paper's settings.
+# HKVM base retargeter (ResPilot paper eq. 1) with the paper's cost and respilot's fast solver.
+#   sum_i ||r_i(q) - beta h_i||^2 + gamma ||q||^2   (preset hkvm_paper: the paper's solver settings as written)
 method: hkvm
 hand: allegro_right
 beta: 1.6               # human -> robot vector scale
@@ -14,9 +15,11 @@ vectors:                # (origin, target) robot keypoints; the vector is target
   - [wrist, index_tip]
   - [wrist, middle_tip]
   - [wrist, ring_tip]
-solver: newton          # newton (fast, exact Hessian) or slsqp (NLopt LD_SLSQP, the paper's solver)
+solver: newton          # newton (projected Newton, exact Hessian) or slsqp (NLopt LD_SLSQP, the paper's solver)
 time_budget_ms: 100     # per-frame cap, as in the paper; null for none
-cold_start_both_solvers: true   # first frame: run newton and slsqp, keep the lower cost (picks the basin)
+cold_start:             # the first frame: every seed with every solver, lowest cost wins (picks the basin)
+  seeds: [rest, mid]    # rest = zero clipped into the limits, mid = the middle of every joint range
+  solvers: [newton, slsqp]
 newton: {decrease_tol: 1.0e-10, gradient_tol: 1.0e-9, max_evals: 30}
 slsqp: {ftol_rel: 1.0e-6, xtol_rel: 0.0, max_evals: 200}
 human_hand: {length_m: 0.19, breadth_m: 0.085}   # human model for frames that carry only glove angles

@@ -1,5 +1,5 @@
-# DexPilot baseline (Handa et al. 2019; FACTS.md section 2): HKVM's vectors with pinch projection and
-# collision avoidance.  cost = 1/2 sum_i s_i ||r_i(q) - f_i rhat_i||^2 + gamma ||q||^2
+# DexPilot baseline (Handa et al. 2019): HKVM's vectors with pinch projection and collision avoidance.
+#   cost = 1/2 sum_i s_i ||r_i(q) - f_i rhat_i||^2 + gamma ||q||^2
 method: dexpilot
 hand: allegro_right
 beta: 1.6               # f = beta d for unprojected vectors (HKVM's scale)
@@ -28,7 +28,7 @@ s2_max_human_m: null    # extra S2 condition on the operator's finger-finger dis
 filter_alpha: null      # output low-pass y += alpha (q - y); off: respilot's pipeline filters downstream
 solver: newton          # newton (exact Hessian) or slsqp (NLopt LD_SLSQP)
 time_budget_ms: 100     # per-frame cap; null for none
-cold_start_both_solvers: true   # first frame: run newton and slsqp, keep the lower cost
+cold_start: {seeds: [rest, mid], solvers: [newton, slsqp]}
 newton: {decrease_tol: 1.0e-10, gradient_tol: 1.0e-9, max_evals: 30}
 slsqp: {ftol_rel: 1.0e-6, xtol_rel: 0.0, max_evals: 200}
 human_hand: {length_m: 0.19, breadth_m: 0.085}   # human model for frames that carry only glove angles

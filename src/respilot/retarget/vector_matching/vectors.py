@@ -12,23 +12,10 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import NDArray
 
+from respilot.config.vector_matching import DEXPILOT_VECTORS
 from respilot.errors import ConfigError
 from respilot.frames import keypoint_index
 from respilot.hands.robot import RobotHand
-
-DEXPILOT_VECTORS: tuple[tuple[str, str], ...] = (
-    ("index_tip", "thumb_tip"),
-    ("middle_tip", "thumb_tip"),
-    ("ring_tip", "thumb_tip"),
-    ("middle_tip", "index_tip"),
-    ("ring_tip", "index_tip"),
-    ("ring_tip", "middle_tip"),
-    ("wrist", "thumb_tip"),
-    ("wrist", "index_tip"),
-    ("wrist", "middle_tip"),
-    ("wrist", "ring_tip"),
-)
-"""The 10 DexPilot vectors: finger -> thumb, finger -> finger, wrist -> tip (origin, target)."""
 
 
 class KeypointVectors:

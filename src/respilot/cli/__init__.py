@@ -1,0 +1,68 @@
+"""The ``respilot`` command.
+
+    respilot bench [--json PATH] [--frames N] [--seed S] [--only NAME ...]
+    respilot retarget IN.npz --out OUT.npz [--method hkvm] [--preset NAME|FILE] [--calibration FILE]
+    respilot calibrate (--synthetic | --recording REC.npz) --out CALIBRATION.json [--preset resgp]
+    respilot calibration-sheet --out docs/calibration_poses.png
+    respilot teleop --recording SESSION.npz [--calibration FILE] --out COMMANDS.npz [--toggle 1.5:index ...]
+    respilot evaluate workspace [--operators 5] [--out DIR] [--quick]
+    respilot evaluate qualitative [--out PNG]
+    respilot demo [--out build/demo] [--quick]
+    respilot hands | respilot presets
+
+Errors from bad input are printed as one line naming what was wrong, with exit status 2. Each command
+lives in its own module here; this one assembles the parser.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+
+from respilot import __version__
+from respilot.cli import bench, calibrate, demo, evaluate, retarget, teleop
+from respilot.errors import RespilotError
+
+__all__ = ["build_parser", "main"]
+
+
+def _run_hands(args: argparse.Namespace) -> int:
+    from respilot.hands.robot import RobotHand, builtin_hands
+
+    for name in builtin_hands():
+        hand = RobotHand.load(name)
+        fingers = ", ".join(f"{finger}={len(range(*s.indices(hand.n_joints)))}" for finger, s in hand.fingers.items())
+        print(f"{name}: {hand.n_joints} joints ({fingers}); keypoints: {', '.join(hand.keypoint_names)}")
+    return 0
+
+
+def _run_presets(args: argparse.Namespace) -> int:
+    from respilot.config import load_preset_dict, method_of, preset_names
+    from respilot.config.load import load_config
+
+    for name in preset_names():
+        raw, _ = load_preset_dict(name)
+        print(f"{name}: method {method_of(load_config(name))}, hand {raw.get('hand') or 'any'}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="respilot", description="Retarget a human hand to a robot hand (ResPilot).")
+    parser.add_argument("--version", action="version", version=f"respilot {__version__}")
+    commands = parser.add_subparsers(dest="command", required=True)
+    for module in (bench, retarget, calibrate, teleop, evaluate, demo):
+        module.register(commands)
+    commands.add_parser("hands", help="list the built-in robot hands").set_defaults(run=_run_hands)
+    commands.add_parser("presets", help="list the shipped presets (--preset NAME)").set_defaults(run=_run_presets)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.run(args))
+    except RespilotError as error:
+        print(f"respilot {args.command}: error: {error}", file=sys.stderr)
+        return 2

@@ -1,0 +1,136 @@
+"""``respilot calibrate`` (an operator matches the 24 poses; Res-GP is fitted) and ``respilot calibration-sheet``."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from respilot.cli.common import add_hand_options, load_hand
+from respilot.errors import InvalidInputError
+
+
+def _settings(args: argparse.Namespace) -> Any:
+    import msgspec
+
+    from respilot.config import ResGPConfig, load_config
+
+    settings = load_config(args.preset, expect=ResGPConfig)
+    gp = settings.gp
+    if args.fitter is not None:
+        gp = msgspec.structs.replace(gp, fitter=args.fitter)
+    if args.seed is not None:
+        gp = msgspec.structs.replace(gp, seed=args.seed)
+    return msgspec.structs.replace(settings, gp=gp)
+
+
+def run(args: argparse.Namespace) -> int:
+    from respilot.calibration.file import save_calibration
+    from respilot.calibration.fit import calibrate
+    from respilot.calibration.operator import SyntheticOperator
+    from respilot.calibration.poses import load_pose_library
+
+    hand = load_hand(args)
+    library = load_pose_library(args.library, hand=hand)
+    say = (lambda text: None) if args.quiet else (lambda text: print(text, file=sys.stderr, flush=True))
+    settings = _settings(args)
+    if args.synthetic:
+        operator = SyntheticOperator(
+            name=args.operator_name or f"synthetic-{args.operator_seed}",
+            hand_length_m=args.hand_length,
+            hand_breadth_m=args.hand_breadth,
+            seed=args.operator_seed,
+            matching_error_deg=args.matching_error_deg,
+        )
+        say(f"synthetic operator {operator.name}: hand {operator.hand_length_m:.3f} x {operator.hand_breadth_m:.3f} m")
+        for i, pose in enumerate(library.poses, start=1):
+            say(f"  pose {i:2d}/{len(library)} {pose.id:<18} active: {', '.join(pose.active_fingers)}")
+        samples = operator.calibrate(library)
+        who: dict[str, Any] = {
+            "name": operator.name,
+            "synthetic": True,
+            "seed": operator.seed,
+            "hand_length_m": operator.hand_length_m,
+            "hand_breadth_m": operator.hand_breadth_m,
+            "matching_error_deg": operator.matching_error_deg,
+        }
+    else:
+        samples = recorded_samples(args.recording, library)
+        who = {"name": args.operator_name or Path(args.recording).stem, "synthetic": False, "recording": str(args.recording)}
+        say(f"recorded calibration {args.recording}: {len(samples)} poses")
+    say(f"fitting one GP per finger ({settings.gp.fitter}) ...")
+    calibration = calibrate(samples, hand, library, operator=who, settings=settings, progress=lambda t: say("  " + t))
+    save_calibration(calibration, args.out)
+    for warning in calibration.warnings:
+        print(f"warning: {warning}", file=sys.stderr)
+    seconds = sum(m.fit_seconds for m in calibration.residual.models.values())
+    lml = ", ".join(f"{f} {m.log_marginal_likelihood:.1f}" for f, m in calibration.residual.models.items())
+    print(f"calibrated {who['name']} on {len(samples)} poses; Res-GP fit {seconds:.2f} s; log marginal likelihood {lml}")
+    print(f"wrote {args.out}")
+    return 0
+
+
+def recorded_samples(path: Path, library: Any) -> Any:
+    """Samples from a recorded calibration: pose_ids (P,), glove_angles (P, 20) [rad], optional keypoints (P, 21, 3)."""
+    from respilot.calibration.recording import make_samples
+    from respilot.frames import canonicalize_keypoints
+
+    try:
+        archive = np.load(path, allow_pickle=False)
+    except (OSError, ValueError) as error:
+        raise InvalidInputError(f"calibration recording {path} cannot be read: {error}") from None
+    with archive:
+        missing = [key for key in ("pose_ids", "glove_angles") if key not in archive.files]
+        if missing:
+            raise InvalidInputError(f"calibration recording {path} lacks {missing} (it has {archive.files})")
+        pose_ids = [str(p) for p in archive["pose_ids"]]
+        angles = np.asarray(archive["glove_angles"], dtype=np.float64)
+        keypoints = canonicalize_keypoints(archive["keypoints"]) if "keypoints" in archive.files else None
+    return make_samples(library, pose_ids, angles, keypoints)
+
+
+def run_sheet(args: argparse.Namespace) -> int:
+    from respilot.calibration.poses import load_pose_library
+    from respilot.calibration.sheet import render_contact_sheet
+
+    hand = load_hand(args)
+    path = render_contact_sheet(args.out, library=load_pose_library(args.library, hand=hand), hand=hand)
+    print(f"wrote {path}")
+    return 0
+
+
+def register(commands: argparse._SubParsersAction) -> None:  # type: ignore[type-arg,unused-ignore]
+    calibrate = commands.add_parser("calibrate", help="calibrate an operator on the 24 poses and fit Res-GP")
+    source = calibrate.add_mutually_exclusive_group(required=True)
+    source.add_argument("--synthetic", action="store_true", help="a synthetic operator matches the poses")
+    source.add_argument(
+        "--recording", type=Path, help="recorded calibration .npz: pose_ids, glove_angles [rad], optional keypoints"
+    )
+    calibrate.add_argument("--out", type=Path, required=True, help="calibration file to write (JSON)")
+    calibrate.add_argument("--library", default="allegro_right_v2", help="calibration pose library (default: allegro_right_v2)")
+    calibrate.add_argument(
+        "--preset",
+        default="resgp",
+        help="Res-GP settings: resgp (default), resgp_paper (the paper's as written), resgp_dexpilot (on DexPilot), a YAML file",
+    )
+    calibrate.add_argument(
+        "--fitter", choices=("lbfgs", "adam"), help="override the preset's GP fitter: lbfgs (fast) or adam (the paper's)"
+    )
+    calibrate.add_argument("--seed", type=int, help="override the preset's fitter seed (restarts / Adam initialisation)")
+    calibrate.add_argument("--operator-name", help="name stored in the calibration file")
+    calibrate.add_argument("--operator-seed", type=int, default=0, help="synthetic operator: personal range and errors")
+    calibrate.add_argument("--hand-length", type=float, default=0.19, help="synthetic operator: hand length [m]")
+    calibrate.add_argument("--hand-breadth", type=float, default=0.085, help="synthetic operator: hand breadth [m]")
+    calibrate.add_argument("--matching-error-deg", type=float, default=3.0, help="synthetic operator: per-pose error [deg]")
+    calibrate.add_argument("--quiet", action="store_true", help="no progress output")
+    add_hand_options(calibrate)
+    calibrate.set_defaults(run=run)
+
+    sheet = commands.add_parser("calibration-sheet", help="render the calibration poses (robot beside human) as a PNG")
+    sheet.add_argument("--out", type=Path, default=Path("docs/calibration_poses.png"), help="PNG to write")
+    sheet.add_argument("--library", default="allegro_right_v2", help="calibration pose library")
+    add_hand_options(sheet)
+    sheet.set_defaults(run=run_sheet)

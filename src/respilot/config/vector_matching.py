@@ -1,0 +1,104 @@
+"""Settings of the keypoint-vector-matching methods: HKVM (paper eq. 1) and the DexPilot baseline."""
+
+from __future__ import annotations
+
+from respilot.config.schema import (
+    ColdStart,
+    HumanHandSize,
+    MethodConfig,
+    NewtonOptions,
+    NonNegativeFloat,
+    PositiveFloat,
+    SlsqpOptions,
+    Solver,
+)
+
+__all__ = ["DEXPILOT_VECTORS", "DexPilotConfig", "HKVMConfig", "VectorMatchingConfig"]
+
+DEXPILOT_VECTORS: tuple[tuple[str, str], ...] = (
+    ("index_tip", "thumb_tip"),
+    ("middle_tip", "thumb_tip"),
+    ("ring_tip", "thumb_tip"),
+    ("middle_tip", "index_tip"),
+    ("ring_tip", "index_tip"),
+    ("ring_tip", "middle_tip"),
+    ("wrist", "thumb_tip"),
+    ("wrist", "index_tip"),
+    ("wrist", "middle_tip"),
+    ("wrist", "ring_tip"),
+)
+"""The 10 DexPilot vectors: finger -> thumb, finger -> finger, wrist -> tip (origin, target)."""
+
+
+class VectorMatchingConfig(MethodConfig, frozen=True, kw_only=True):
+    """What every keypoint-vector-matching method shares.
+
+    Attributes:
+        beta: scale from human to robot vectors.
+        gamma: weight of the ``||q||^2`` regulariser [m^2/rad^2].
+        vectors: (origin, target) robot keypoint names of the matched vectors (the vector is target - origin).
+        solver: ``newton`` (projected Newton, exact Hessian) or ``slsqp`` (NLopt LD_SLSQP).
+        time_budget_ms: per-frame solver time cap [ms], or None (the paper: 100).
+        cold_start: seeds and solvers of the first frame.
+        newton, slsqp: the solvers' stopping rules.
+        human_hand: the human model for frames that carry only glove angles.
+    """
+
+    beta: PositiveFloat = 1.6
+    gamma: NonNegativeFloat = 0.0025
+    vectors: tuple[tuple[str, str], ...] = DEXPILOT_VECTORS
+    solver: Solver = "newton"
+    time_budget_ms: PositiveFloat | None = 100.0
+    cold_start: ColdStart = ColdStart()
+    newton: NewtonOptions = NewtonOptions()
+    slsqp: SlsqpOptions = SlsqpOptions()
+    human_hand: HumanHandSize = HumanHandSize()
+
+    def __post_init__(self) -> None:
+        if not self.vectors:
+            raise ValueError("at least one keypoint vector is needed")
+        for origin, target in self.vectors:
+            if origin == target:
+                raise ValueError(f"keypoint vector {origin} -> {target} has the same origin and target")
+
+
+class HKVMConfig(VectorMatchingConfig, tag="hkvm", frozen=True, kw_only=True):
+    """HKVM (paper eq. 1): ``sum_i ||r_i(q) - beta h_i||^2 + gamma ||q||^2`` (presets ``hkvm``, ``hkvm_paper``)."""
+
+
+class DexPilotConfig(VectorMatchingConfig, tag="dexpilot", frozen=True, kw_only=True):
+    """DexPilot (Handa et al. 2019): HKVM's vectors with pinch projection and collision avoidance.
+
+    ``C(q) = 1/2 sum_i s_i ||r_i(q) - f_i rhat_i||^2 + gamma ||q||^2`` (its vector term carries 1/2, HKVM's
+    does not; see :mod:`respilot.retarget.dexpilot`).
+
+    Attributes:
+        wrist_weight: s of the vectors that are neither finger->thumb (S1) nor finger->finger (S2).
+        projection: enable the pinch projection (S1) and the collision term (S2).
+        project_on_m, project_off_m: hysteresis of each finger->thumb vector on the operator's distance.
+        eta1_m: robot target length of a projected finger->thumb vector.
+        eta2_m: robot target length of a finger->finger vector whose fingers both pinch the thumb.
+        s1_weight, s2_weight: s of projected S1 / S2 vectors.
+        collision_avoidance: enable the S2 term.
+        s2_max_human_m: extra S2 condition on the operator's finger-finger distance (None: none).
+        filter_alpha: first-order low-pass filter on the output ``y += alpha (q - y)`` (None: off).
+    """
+
+    wrist_weight: PositiveFloat = 10.0
+    projection: bool = True
+    project_on_m: PositiveFloat = 0.03
+    project_off_m: PositiveFloat = 0.05
+    eta1_m: PositiveFloat = 1e-4
+    eta2_m: PositiveFloat = 0.03
+    s1_weight: PositiveFloat = 200.0
+    s2_weight: PositiveFloat = 400.0
+    collision_avoidance: bool = True
+    s2_max_human_m: PositiveFloat | None = None
+    filter_alpha: PositiveFloat | None = None
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.project_off_m < self.project_on_m:
+            raise ValueError(f"project_off_m ({self.project_off_m}) must be >= project_on_m ({self.project_on_m})")
+        if self.filter_alpha is not None and self.filter_alpha > 1.0:
+            raise ValueError(f"filter_alpha must be in (0, 1] or null, got {self.filter_alpha}")

@@ -1,0 +1,196 @@
+"""Retargeters and pipelines from settings: the one place that turns a method name or a settings struct
+(and, for the learned methods, an operator's calibration) into a working object.
+
+Above the core: it may read calibration files and train networks; nothing in the core imports it. Used
+by the command line, the evaluation, the benchmarks and anyone building a pipeline::
+
+    retargeter = build_retargeter("resgp", hand, calibration="operator.json")
+    pipeline = build_pipeline(retargeter, distance_m=0.01)
+
+Settings come from, in order: an explicit ``preset`` (a shipped name or a YAML/JSON file), the
+calibration's own settings (``resgp``: the base its residuals were fitted against), the shipped preset
+named like the method.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from pathlib import Path
+from typing import Any
+
+import msgspec
+import numpy as np
+from numpy.typing import NDArray
+
+from respilot.calibration.file import load_calibration
+from respilot.calibration.model import Calibration
+from respilot.config.baselines import JointConfig
+from respilot.config.learned import GPConfig, NNConfig, ResGPConfig, ResidualMethodConfig, ResNNConfig
+from respilot.config.load import METHODS, AnyMethodConfig, load_config, method_of, validated
+from respilot.config.schema import MethodConfig
+from respilot.constraints import ConstraintConfig, ConstraintProjector
+from respilot.errors import ConfigError, MissingInputError, UnknownNameError
+from respilot.hands.robot import RobotHand
+from respilot.io.toggles import ConstraintToggles
+from respilot.pipeline.core import Pipeline
+from respilot.retarget.anchors import BasinAnchors
+from respilot.retarget.base import Retargeter
+from respilot.retarget.bases import build_base
+from respilot.retarget.joint import JointRetargeter
+from respilot.retarget.learned import LearnedRetargeter
+from respilot.retarget.residual import ResidualRetargeter
+
+__all__ = ["build_pipeline", "build_retargeter", "method_names", "resolve_config", "with_epochs"]
+
+CALIBRATED = ("joint", "nn", "gp", "resnn", "resgp")
+"""Methods that need an operator calibration (Joint: the operator's range of motion from it)."""
+
+
+def method_names() -> tuple[str, ...]:
+    """Every method :func:`build_retargeter` knows, in the paper's table order."""
+    return tuple(METHODS)
+
+
+def resolve_config(
+    method: str | MethodConfig, *, preset: str | Path | None = None, calibration: Calibration | None = None
+) -> Any:
+    """The settings of ``method``: given, from ``preset``, from the calibration (``resgp``) or the shipped preset."""
+    if not isinstance(method, str):
+        return validated(method)
+    if method not in METHODS:
+        raise UnknownNameError("retargeting method", method, METHODS)
+    if preset is not None:
+        config = load_config(preset)
+        if method_of(config) != method:
+            raise ConfigError(f"preset {preset} is for method {method_of(config)!r}, not {method!r}")
+        return config
+    if method == "resgp" and calibration is not None:
+        return calibration.settings
+    return load_config(method)
+
+
+def _calibration(method: str, calibration: Calibration | str | Path | None, hand: RobotHand) -> Calibration:
+    if calibration is None:
+        raise MissingInputError(
+            f"method {method!r} needs an operator calibration (respilot calibrate ... --out FILE; then --calibration FILE)"
+        )
+    if isinstance(calibration, Calibration):
+        calibration.check_hand(hand)
+        return calibration
+    return load_calibration(calibration, hand=hand)
+
+
+def build_retargeter(
+    method: str | AnyMethodConfig,
+    hand: RobotHand,
+    *,
+    preset: str | Path | None = None,
+    calibration: Calibration | str | Path | None = None,
+    recorded_angles_rad: NDArray[np.float64] | None = None,
+) -> Retargeter:
+    """A retargeter by method name (or settings), for ``hand``.
+
+    Args:
+        method: ``joint``, ``ik``, ``hkvm``, ``dexpilot``, ``nn``, ``gp``, ``resnn``, ``resgp``, or settings.
+        preset: settings to use instead of the method's shipped preset (a name or a file).
+        calibration: the operator's calibration (a :class:`Calibration` or its file) for the learned
+            methods and Joint.
+        recorded_angles_rad: Joint only: (T, 20) recorded glove angles whose range to map (default: the
+            calibration's poses).
+
+    Raises:
+        ConfigError: settings for another hand, a residual method whose base differs from the base the
+            calibration was fitted against, a calibration without the GP baseline.
+        MissingInputError: a learned method (or Joint without ``recorded_angles_rad``) without a calibration.
+    """
+    name = method if isinstance(method, str) else method_of(method)
+    loaded = None
+    if name in CALIBRATED and not (name == "joint" and recorded_angles_rad is not None):
+        loaded = _calibration(name, calibration, hand)
+    config = resolve_config(method, preset=preset, calibration=loaded)
+    if config.hand is not None and config.hand != hand.name:
+        raise ConfigError(f"the {name} settings are for hand {config.hand!r}, not {hand.name!r}")
+    if isinstance(config, JointConfig):
+        if recorded_angles_rad is None:
+            assert loaded is not None
+            recorded_angles_rad = np.stack([sample.glove_angles_rad for sample in loaded.samples])
+        return JointRetargeter.from_recording(hand, recorded_angles_rad, config)
+    if loaded is None:
+        return build_base(config, hand)
+    if isinstance(config, ResGPConfig):
+        _check_base(config, loaded)
+        return _residual(config, hand, loaded.residual, loaded.anchors())
+    if isinstance(config, GPConfig):
+        if loaded.direct is None:
+            raise ConfigError("this calibration has no GP baseline (it was fitted without it); recalibrate to use --method gp")
+        return LearnedRetargeter(hand, loaded.direct, config=config)
+    if isinstance(config, (NNConfig, ResNNConfig)):
+        return _neural(config, hand, loaded)
+    raise ConfigError(f"no retargeter for {type(config).__name__}")
+
+
+def _same_labels(config: ResidualMethodConfig, calibration: Calibration) -> bool:
+    """Whether ``config`` labels the calibration poses as the calibration did (same base settings, whichever
+    hand the presets name, and the same labelling)."""
+    mine, theirs = msgspec.structs.replace(config.base, hand=None), msgspec.structs.replace(calibration.settings.base, hand=None)
+    return bool(mine == theirs and config.labels == calibration.settings.labels)
+
+
+def _check_base(config: ResidualMethodConfig, calibration: Calibration) -> None:
+    if not _same_labels(config, calibration):
+        raise ConfigError(
+            f"this calibration's residuals were fitted against a {method_of(calibration.settings.base)} base labelled "
+            f"'{calibration.settings.labels}'; a residual only applies to the base it was fitted against "
+            "(recalibrate with these settings: respilot calibrate --preset ...)"
+        )
+
+
+def _residual(config: ResidualMethodConfig, hand: RobotHand, model: Any, anchors: BasinAnchors) -> ResidualRetargeter:
+    base = build_base(config.base, hand)
+    return ResidualRetargeter(
+        base, model, anchors=anchors if config.anchors is not None else None, anchor_options=config.anchors, config=config
+    )
+
+
+def _neural(config: NNConfig | ResNNConfig, hand: RobotHand, calibration: Calibration) -> Retargeter:
+    """Train the NN baselines' networks on the calibration (torch; seeded, so the same networks every time)."""
+    from respilot.calibration.dataset import build_datasets
+    from respilot.calibration.labels import base_labels
+    from respilot.residual.nn_training import train_residual
+
+    base_q = calibration.base_q_rad
+    if isinstance(config, ResNNConfig) and not _same_labels(config, calibration):
+        base_q = base_labels(calibration.samples, build_base(config.base, hand), config.labels).q_rad  # labels for this base
+    datasets = build_datasets(calibration.samples, base_q, hand)
+    residual = isinstance(config, ResNNConfig)
+    jobs = {f: (d.inputs_rad, d.label_targets, d.base_targets if residual else None) for f, d in datasets.items()}
+    model, training = train_residual(jobs, config.network)
+    if isinstance(config, ResNNConfig):
+        angles = np.stack([s.glove_angles_rad for s in calibration.samples])
+        retargeter: Retargeter = _residual(config, hand, model, BasinAnchors(angles, base_q))
+    else:
+        retargeter = LearnedRetargeter(hand, model, config=config)
+    retargeter.training = training  # type: ignore[attr-defined]
+    return retargeter
+
+
+def build_pipeline(
+    retargeter: Retargeter,
+    *,
+    distance_m: float = 0.01,
+    constrained: Iterable[str] = (),
+    constraint: ConstraintConfig | None = None,
+) -> Pipeline:
+    """Algorithm 2 around ``retargeter``: its hand's constraint projection (``distance_m``, the paper's 1 cm,
+    unless ``constraint`` is given) and toggles of every non-thumb finger with a tip (``constrained`` on at
+    the start)."""
+    hand = retargeter.hand
+    config = constraint if constraint is not None else ConstraintConfig(distance_m=distance_m)
+    fingers = tuple(f for f in hand.fingertips if f != "thumb")
+    return Pipeline(retargeter, ConstraintProjector(hand, config), ConstraintToggles(fingers, initial=tuple(constrained)))
+
+
+def with_epochs(config: NNConfig | ResNNConfig, epochs: int) -> NNConfig | ResNNConfig:
+    """NN settings trained for ``epochs`` instead (the learning-rate step moved to 40 % of them, at most the preset's)."""
+    network = msgspec.structs.replace(config.network, epochs=epochs, drop_epoch=min(config.network.drop_epoch, int(0.4 * epochs)))
+    return msgspec.structs.replace(config, network=network)
