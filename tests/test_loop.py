@@ -4,6 +4,7 @@ a control loop that never waits for a solve. Clocks are injected; nothing here d
 from __future__ import annotations
 
 import threading
+import time
 
 import numpy as np
 import pytest
@@ -23,8 +24,11 @@ from respilot.pipeline import (
     LatencyHistogram,
     LoopRunner,
     Pipeline,
+    ProcessWorker,
     RecordedFrames,
     ThreadedWorker,
+    WorkerOutput,
+    WorkerStartError,
 )
 from respilot.retarget.base import Retargeter, RetargetResult
 from respilot.retarget.hkvm import HKVMRetargeter
@@ -251,3 +255,99 @@ def test_the_latency_histogram_matches_numpy_to_one_bin() -> None:
     assert histogram.mean_ms == pytest.approx(values.mean(), rel=1e-12)
     histogram.add(1e6)  # beyond the last bin: counted, and the maximum stays exact
     assert histogram.percentile(100) == 1e6 and np.isnan(LatencyHistogram().percentile(50))
+
+
+# ------------------------------------------------------------------------------------- worker process
+def _results(worker: ProcessWorker, count: int) -> list[WorkerOutput]:
+    outputs: list[WorkerOutput] = []
+    deadline = time.monotonic() + WAIT_S
+    while len(outputs) < count and time.monotonic() < deadline:
+        output = worker.poll()
+        if output is not None:
+            outputs.append(output)
+        time.sleep(1e-3)
+    return outputs
+
+
+def test_a_worker_process_keeps_the_newest_frame_and_gives_the_inline_results(hand: RobotHand, frames: list[HandFrame]) -> None:
+    from tests.worker_recipes import hkvm_pipeline
+
+    worker = ProcessWorker(hkvm_pipeline)
+    try:
+        worker.submit(frames[0], [], 0.00)  # sent: the child is busy until its result is polled
+        worker.submit(frames[1], [ToggleEvent(0.01, "index", "test")], 0.01)  # waits in this process
+        worker.submit(frames[2], [], 0.02)  # replaces frame 1, carrying its toggle
+        worker.submit(frames[3], [ToggleEvent(0.03, "ring", "test")], 0.03)  # replaces frame 2
+        assert worker.dropped_frames == 2
+        first, last = _results(worker, 2)
+    finally:
+        worker.close()
+    assert not worker.alive and worker.errors == []
+    inline = hkvm_pipeline()
+    expected_first = inline.compute_desired_q(frames[0])
+    expected_last = inline.compute_desired_q(frames[3], [ToggleEvent(0.01, "index", "test"), ToggleEvent(0.03, "ring", "test")])
+    np.testing.assert_array_equal(first.result.q_c, expected_first.q_c)  # the same numbers in the other process
+    np.testing.assert_array_equal(last.result.q_c, expected_last.q_c)
+    assert last.received_s == 0.03 and last.result.constrained == frozenset({"index", "ring"})
+    assert worker.processed_frames == 2
+
+
+def test_a_worker_process_that_cannot_build_or_dies_is_reported(frames: list[HandFrame]) -> None:
+    from tests.worker_recipes import dying_pipeline, failing_to_build
+
+    with pytest.raises(WorkerStartError, match="could not build its pipeline: FileNotFoundError: no such calibration: op.json"):
+        ProcessWorker(failing_to_build)
+    worker = ProcessWorker(dying_pipeline)
+    try:
+        worker.submit(frames[0], [], 0.0)
+        assert len(_results(worker, 1)) == 1
+        worker.submit(frames[1], [], 0.01)  # the child exits while solving this one
+        deadline = time.monotonic() + WAIT_S
+        while not worker.errors and time.monotonic() < deadline:
+            assert worker.poll() is None
+            time.sleep(1e-3)
+        assert len(worker.errors) == 1 and not worker.alive
+        assert "exit code 3" in worker.errors[0] or "stopped answering" in worker.errors[0]
+        worker.submit(frames[2], [], 0.02)  # a dead worker takes frames and delivers nothing: the command goes stale
+        assert worker.poll() is None and len(worker.errors) == 1
+    finally:
+        worker.close()
+
+
+def test_teleop_on_the_wall_clock_with_a_worker_process(tmp_path, frames: list[HandFrame], capsys) -> None:  # type: ignore[no-untyped-def]
+    from respilot.cli import main
+    from respilot.pipeline import load_command_recording
+
+    session = tmp_path / "session.npz"
+    np.savez(session, glove_angles=np.stack([f.glove_angles_rad for f in frames[:40]]), t=[f.timestamp_s for f in frames[:40]])
+    out = tmp_path / "commands.npz"
+    assert main(["teleop", "--recording", str(session), "--out", str(out), "--realtime", "--toggle", "0.2:index"]) == 0
+    printed = capsys.readouterr().out
+    assert "hkvm: " in printed and "1 toggles" in printed and "ticks late: median" in printed
+    recorded = load_command_recording(out)
+    assert len(recorded.t) == round((frames[39].timestamp_s - frames[0].timestamp_s + 2 / 300) * 300)
+    assert "converged" in set(recorded.status) and np.isfinite(recorded.q).all()
+
+
+def test_live_toggle_sources_are_polled_on_the_wall_clock_and_scripts_on_control_time(
+    hand: RobotHand, frames: list[HandFrame]
+) -> None:
+    class Recorder(ScriptedToggles):
+        def __init__(self, live: bool) -> None:
+            super().__init__([])
+            self.live = live  # type: ignore[misc]
+            self.seen: list[float] = []
+
+        def poll(self, now_s: float) -> list[ToggleEvent]:
+            self.seen.append(now_s)
+            return []
+
+    for live in (True, False):
+        clock = FakeClock()
+        toggles = Recorder(live)
+        worker = InlineWorker(_pipeline(HKVMRetargeter(hand)))
+        LoopRunner(
+            Controller(hand), worker, RecordedFrames(frames), InMemorySink(), toggles=toggles, clock=clock, sleep=clock.sleep
+        ).run(max_ticks=3, realtime=True)
+        expected = [100.0 + k / 300 for k in range(3)] if live else [k / 300 for k in range(3)]
+        np.testing.assert_allclose(toggles.seen, expected, atol=1e-12)

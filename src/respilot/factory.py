@@ -14,7 +14,8 @@ named like the method.
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+import functools
+from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
 
@@ -30,6 +31,7 @@ from respilot.config.load import METHODS, AnyMethodConfig, load_config, method_o
 from respilot.config.schema import MethodConfig
 from respilot.constraints import ConstraintConfig, ConstraintProjector
 from respilot.errors import ConfigError, MissingInputError, UnknownNameError
+from respilot.hands.human import HumanHand
 from respilot.hands.robot import RobotHand
 from respilot.io.toggles import ConstraintToggles
 from respilot.pipeline.core import Pipeline
@@ -40,7 +42,15 @@ from respilot.retarget.joint import JointRetargeter
 from respilot.retarget.learned import LearnedRetargeter
 from respilot.retarget.residual import ResidualRetargeter
 
-__all__ = ["build_pipeline", "build_retargeter", "method_names", "resolve_config", "with_epochs"]
+__all__ = [
+    "build_pipeline",
+    "build_retargeter",
+    "human_hand_of",
+    "method_names",
+    "pipeline_recipe",
+    "resolve_config",
+    "with_epochs",
+]
 
 CALIBRATED = ("joint", "nn", "gp", "resnn", "resgp")
 """Methods that need an operator calibration (Joint: the operator's range of motion from it)."""
@@ -194,3 +204,35 @@ def with_epochs(config: NNConfig | ResNNConfig, epochs: int) -> NNConfig | ResNN
     """NN settings trained for ``epochs`` instead (the learning-rate step moved to 40 % of them, at most the preset's)."""
     network = msgspec.structs.replace(config.network, epochs=epochs, drop_epoch=min(config.network.drop_epoch, int(0.4 * epochs)))
     return msgspec.structs.replace(config, network=network)
+
+
+def human_hand_of(config: MethodConfig) -> HumanHand:
+    """The human model a method's settings use for glove-only frames (the base's for a residual method)."""
+    size = getattr(config, "human_hand", None) or getattr(getattr(config, "base", None), "human_hand", None)
+    return HumanHand() if size is None else HumanHand(size.length_m, size.breadth_m)
+
+
+def _pipeline_from_recipe(
+    method: str | AnyMethodConfig,
+    hand: RobotHand,
+    preset: str | Path | None,
+    calibration: Calibration | str | Path | None,
+    distance_m: float,
+    constrained: tuple[str, ...],
+) -> Pipeline:
+    retargeter = build_retargeter(method, hand, preset=preset, calibration=calibration)
+    return build_pipeline(retargeter, distance_m=distance_m, constrained=constrained)
+
+
+def pipeline_recipe(
+    method: str | AnyMethodConfig,
+    hand: RobotHand,
+    *,
+    preset: str | Path | None = None,
+    calibration: Calibration | str | Path | None = None,
+    distance_m: float = 0.01,
+    constrained: Iterable[str] = (),
+) -> Callable[[], Pipeline]:
+    """A picklable function that builds this pipeline (for :class:`respilot.pipeline.ProcessWorker`, which
+    calls it in the worker process: a retargeter's solvers cannot be sent between processes, its recipe can)."""
+    return functools.partial(_pipeline_from_recipe, method, hand, preset, calibration, distance_m, tuple(constrained))

@@ -3,7 +3,9 @@
 ``loop_slow_solver``: 10 s at 300 Hz, frames at 100 Hz (the benchmark trajectory), the Res-GP pipeline,
 and every tenth frame's retargeting stalls 50 ms more (a busy wait in Python, which holds the interpreter
 lock as a slow solve does). It reports how late the control ticks fired and how many frames the worker
-dropped; the same run with the pipeline inside the tick (the inline worker) shows what decoupling buys.
+dropped, with the pipeline in a worker process (the default for a live loop); the same run with the
+pipeline on a worker thread (sharing the interpreter lock) and inside the tick (the inline worker) shows
+what each buys.
 """
 
 from __future__ import annotations
@@ -47,22 +49,34 @@ class StallingRetargeter(Retargeter):
         return self.inner.retarget(frame)
 
 
-def _run(context: BenchContext, *, threaded: bool) -> dict[str, Any]:
+def stalling_pipeline(hand: Any, calibration: Any) -> Any:
+    """The benchmark's pipeline: Res-GP whose every tenth frame stalls (a picklable recipe for the worker process)."""
     from respilot.factory import build_pipeline, build_retargeter
+
+    return build_pipeline(StallingRetargeter(build_retargeter("resgp", hand, calibration=calibration)))
+
+
+def _run(context: BenchContext, *, worker_kind: str) -> dict[str, Any]:
+    import functools
+
     from respilot.pipeline import (
         Controller,
         ControllerConfig,
         InlineWorker,
         InMemorySink,
         LoopRunner,
+        ProcessWorker,
         RecordedFrames,
         ThreadedWorker,
     )
 
-    inner = build_retargeter("resgp", context.hand, calibration=operator_calibration(context))
-    stalling = StallingRetargeter(inner)
-    pipeline = build_pipeline(stalling)
-    worker = ThreadedWorker(pipeline) if threaded else InlineWorker(pipeline)
+    calibration = operator_calibration(context)
+    worker: Any
+    if worker_kind == "process":
+        worker = ProcessWorker(functools.partial(stalling_pipeline, context.hand, calibration))
+    else:
+        pipeline = stalling_pipeline(context.hand, calibration)
+        worker = ThreadedWorker(pipeline) if worker_kind == "thread" else InlineWorker(pipeline)
     controller = Controller(context.hand, ControllerConfig(control_rate_hz=RATE_HZ))
     runner = LoopRunner(controller, worker, RecordedFrames(list(context.frames)), InMemorySink())
     try:
@@ -78,7 +92,6 @@ def _run(context: BenchContext, *, threaded: bool) -> dict[str, Any]:
         "submitted_frames": stats.submitted_frames,
         "processed_frames": stats.frames,
         "dropped_frames": stats.dropped_frames,
-        "stalls": stalling.stalls,
         "errors": stats.error_count,
         "latency": stats.tick_late.summary(),
     }
@@ -86,19 +99,23 @@ def _run(context: BenchContext, *, threaded: bool) -> dict[str, Any]:
 
 def bench_loop_slow_solver(context: BenchContext) -> dict[str, Any]:
     """The control loop on the wall clock, 10 s at 300 Hz, every tenth frame's solve stalling 50 ms."""
-    threaded = _run(context, threaded=True)
-    inline = _run(context, threaded=False)
-    latency = threaded.pop("latency")
-    inline.pop("latency")
+    process = _run(context, worker_kind="process")
+    thread = _run(context, worker_kind="thread")
+    inline = _run(context, worker_kind="inline")
+    latency = process.pop("latency")
     return {
         **latency,
-        **threaded,
+        **process,
+        "worker": "process",
         "duration_s": DURATION_S,
         "rate_hz": RATE_HZ,
         "stall": f"every {STALL_EVERY}th frame +{1e3 * STALL_S:g} ms",
+        "thread_tick_late_p99_ms": thread["tick_late_p99_ms"],
+        "thread_late_ticks": thread["late_ticks"],
+        "thread_dropped_frames": thread["dropped_frames"],
         "inline_tick_late_p99_ms": inline["tick_late_p99_ms"],
         "inline_late_ticks": inline["late_ticks"],
-        "unit": "median_ms / p99_ms / max_ms: how late the control ticks fired",
+        "unit": "median_ms / p99_ms / max_ms: how late the control ticks fired (worker process)",
     }
 
 

@@ -14,15 +14,28 @@ from respilot.errors import InvalidInputError, UnknownNameError
 
 
 def run(args: argparse.Namespace) -> int:
-    from respilot.factory import build_pipeline, build_retargeter
+    from respilot.calibration.file import load_calibration
+    from respilot.factory import build_pipeline, build_retargeter, human_hand_of, pipeline_recipe, resolve_config
     from respilot.io.recording import load_recording
     from respilot.io.toggles import EvdevToggles, ScriptedToggles, TerminalToggles, ToggleEvent
-    from respilot.pipeline import Controller, ControllerConfig, LoopRunner, RecordedFrames, RecordingSink
+    from respilot.pipeline import Controller, ControllerConfig, LoopRunner, ProcessWorker, RecordedFrames, RecordingSink
 
     hand = load_hand(args)
     method = args.method or ("resgp" if args.calibration else "hkvm")
-    retargeter = build_retargeter(method, hand, preset=args.preset, calibration=args.calibration)
-    recording = load_recording(args.recording).completed(retargeter.human_hand, derive_angles=retargeter.needs_glove_angles)
+    calibration = load_calibration(args.calibration, hand=hand) if args.calibration else None
+    in_process = args.realtime and args.worker == "process"
+    pipeline: object
+    if in_process:  # built in the worker process; this one only needs the settings' human model
+        settings = resolve_config(method, preset=args.preset, calibration=calibration)
+        human, needs_angles = human_hand_of(settings), True
+        recipe = pipeline_recipe(
+            method, hand, preset=args.preset, calibration=calibration, distance_m=args.distance, constrained=args.constrain
+        )
+    else:
+        retargeter = build_retargeter(method, hand, preset=args.preset, calibration=calibration)
+        human, needs_angles = retargeter.human_hand, retargeter.needs_glove_angles
+        pipeline = build_pipeline(retargeter, distance_m=args.distance, constrained=args.constrain)
+    recording = load_recording(args.recording).completed(human, derive_angles=needs_angles)
     frames = [recording.frame(i) for i in range(len(recording))]
     fingers = tuple(f for f in hand.fingertips if f != "thumb")
     toggles: object = None
@@ -42,7 +55,9 @@ def run(args: argparse.Namespace) -> int:
             if finger not in fingers:
                 raise UnknownNameError("constrained finger", finger, fingers)
         toggles = ScriptedToggles(events)
-    pipeline = build_pipeline(retargeter, distance_m=args.distance, constrained=args.constrain)
+    if in_process:
+        print("starting the retargeting worker process ...", file=sys.stderr, flush=True)
+        pipeline = ProcessWorker(recipe)
     config = ControllerConfig(control_rate_hz=args.rate, max_joint_speed_rad_s=args.speed_limit)
     sink = RecordingSink(args.out, hand.joint_names)
     duration = float(recording.t_s[-1] - recording.t_s[0]) + 2.0 / args.rate  # the last frame gets a tick
@@ -52,6 +67,8 @@ def run(args: argparse.Namespace) -> int:
     finally:
         if toggles is not None:
             toggles.close()  # type: ignore[attr-defined]
+        if in_process:
+            pipeline.close()  # type: ignore[attr-defined]
     totals = np.array([r.timings.total_ms for r in stats.results]) if stats.results else np.zeros(1)
     statuses: dict[str, int] = {}
     for result in stats.results:
@@ -92,7 +109,13 @@ def register(commands: argparse._SubParsersAction) -> None:  # type: ignore[type
     teleop.add_argument(
         "--realtime",
         action="store_true",
-        help="run on the wall clock (the solver on its own thread) instead of as fast as possible",
+        help="run on the wall clock (the pipeline apart from the control loop), not as fast as possible",
+    )
+    teleop.add_argument(
+        "--worker",
+        choices=("process", "thread"),
+        default="process",
+        help="with --realtime: the pipeline in a worker process (default: a slow solve cannot delay a tick) or a thread",
     )
     add_hand_options(teleop)
     teleop.set_defaults(run=run)

@@ -150,6 +150,10 @@ class RobotHand:
         self._ancestor = self._ancestor_mask()
         self._q_pin = pin.neutral(model)
 
+    def __reduce__(self) -> tuple[type[RobotHand], tuple[HandDescription]]:
+        """Pickled as its description (the Pinocchio model is rebuilt): a hand can be sent to a worker process."""
+        return (RobotHand, (self.description,))
+
     # ----------------------------------------------------------------------------------------- build
     @classmethod
     def load(cls, name: str = "allegro_right") -> RobotHand:

@@ -4,7 +4,8 @@ source --HandFrame--> worker (Pipeline: toggles -> retargeter -> constraints) --
 (exponential filter at the control rate, stale-input hold, speed limit) --command--> sink
 
 The control loop (:class:`LoopRunner`) ticks on its own clock and never waits for a solve: on the wall
-clock the pipeline runs on a worker thread, the newest frame wins and dropped frames are counted.
+clock the pipeline runs on a worker thread or, so that a CPU-bound solve cannot delay a tick through the
+interpreter lock, in a worker process; the newest frame wins and dropped frames are counted.
 """
 
 from respilot.pipeline.controller import Command, Controller, ControllerConfig
@@ -12,6 +13,7 @@ from respilot.pipeline.core import Pipeline, PipelineResult, StageTimings
 from respilot.pipeline.filter import ExponentialFilter
 from respilot.pipeline.latency import LatencyHistogram
 from respilot.pipeline.loop import FrameSource, LoopRunner, RecordedFrames, RunStats
+from respilot.pipeline.process_worker import ProcessWorker, WorkerStartError
 from respilot.pipeline.sinks import CommandSink, InMemorySink, RecordingSink, load_command_recording
 from respilot.pipeline.worker import InlineWorker, RetargetingWorker, ThreadedWorker, WorkerOutput
 
@@ -28,6 +30,7 @@ __all__ = [
     "LoopRunner",
     "Pipeline",
     "PipelineResult",
+    "ProcessWorker",
     "RecordedFrames",
     "RecordingSink",
     "RetargetingWorker",
@@ -35,5 +38,6 @@ __all__ = [
     "StageTimings",
     "ThreadedWorker",
     "WorkerOutput",
+    "WorkerStartError",
     "load_command_recording",
 ]

@@ -189,6 +189,8 @@ class LoopRunner:
                 stats.ticks += 1
         finally:
             stats.dropped_frames = worker.dropped_frames
+            for message in worker.errors:
+                stats.error("worker", stats.ticks / self.rate_hz, RuntimeError(message))
             if owned:
                 worker.close()
             self.sink.close()

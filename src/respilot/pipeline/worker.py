@@ -27,7 +27,7 @@ from respilot.io.toggles import ToggleEvent
 from respilot.optim.report import Status
 from respilot.pipeline.core import Pipeline, PipelineResult, StageTimings
 
-__all__ = ["SWITCH_INTERVAL_S", "InlineWorker", "RetargetingWorker", "ThreadedWorker", "WorkerOutput"]
+__all__ = ["SWITCH_INTERVAL_S", "InlineWorker", "RetargetingWorker", "ThreadedWorker", "WorkerOutput", "run_safely"]
 
 SWITCH_INTERVAL_S = 2e-4
 """Python's thread switch interval while a :class:`ThreadedWorker` runs [s] (the interpreter's default
@@ -42,14 +42,32 @@ class WorkerOutput(NamedTuple):
     received_s: float
 
 
-class RetargetingWorker(ABC):
-    """Runs the pipeline on the frames the control loop submits."""
+def run_safely(pipeline: Pipeline, frame: HandFrame, toggles: Sequence[ToggleEvent], received_s: float) -> WorkerOutput:
+    """The pipeline's result for ``frame``, or a held result if an exception escapes it (the last line of defence:
+    the pipeline already catches its stages' errors)."""
+    try:
+        result = pipeline.compute_desired_q(frame, toggles)
+    except Exception as error:
+        q = pipeline.last_safe_q
+        message = f"pipeline: {type(error).__name__} at frame t={frame.timestamp_s:.3f} s: {error}"
+        nothing = StageTimings(0.0, 0.0, 0.0, 0.0, 0.0)
+        result = PipelineResult(q, Status.HELD, message, pipeline.toggles.active, (), nothing, frame.timestamp_s, 0.0, q)
+    return WorkerOutput(result, received_s)
 
-    def __init__(self, pipeline: Pipeline) -> None:
-        self.pipeline = pipeline
+
+class RetargetingWorker(ABC):
+    """Runs the pipeline on the frames the control loop submits.
+
+    Attributes:
+        dropped_frames: frames replaced by a newer one before the pipeline got to them.
+        processed_frames: frames the pipeline finished.
+        errors: what went wrong with the worker itself (a worker process that died), for the loop's report.
+    """
+
+    def __init__(self) -> None:
         self.dropped_frames = 0
-        """Frames replaced by a newer one before the pipeline got to them."""
         self.processed_frames = 0
+        self.errors: list[str] = []
 
     @abstractmethod
     def submit(self, frame: HandFrame, toggles: Sequence[ToggleEvent], received_s: float) -> None:
@@ -62,27 +80,22 @@ class RetargetingWorker(ABC):
     def close(self) -> None:  # noqa: B027 (a no-op unless the worker has something to stop)
         """Stop the worker (a no-op for the inline one)."""
 
-    def _run(self, frame: HandFrame, toggles: Sequence[ToggleEvent], received_s: float) -> WorkerOutput:
-        try:
-            result = self.pipeline.compute_desired_q(frame, toggles)
-        except Exception as error:  # the pipeline catches its stages' errors; this is the last line
-            q = self.pipeline.last_safe_q
-            message = f"pipeline: {type(error).__name__} at frame t={frame.timestamp_s:.3f} s: {error}"
-            nothing = StageTimings(0.0, 0.0, 0.0, 0.0, 0.0)
-            result = PipelineResult(q, Status.HELD, message, self.pipeline.toggles.active, (), nothing, frame.timestamp_s, 0.0, q)
+    def _run(self, pipeline: Pipeline, frame: HandFrame, toggles: Sequence[ToggleEvent], received_s: float) -> WorkerOutput:
+        output = run_safely(pipeline, frame, toggles, received_s)
         self.processed_frames += 1
-        return WorkerOutput(result, received_s)
+        return output
 
 
 class InlineWorker(RetargetingWorker):
     """Processes each frame when it is submitted (simulated clocks: deterministic, no threads)."""
 
     def __init__(self, pipeline: Pipeline) -> None:
-        super().__init__(pipeline)
+        super().__init__()
+        self.pipeline = pipeline
         self._ready: WorkerOutput | None = None
 
     def submit(self, frame: HandFrame, toggles: Sequence[ToggleEvent], received_s: float) -> None:
-        self._ready = self._run(frame, toggles, received_s)
+        self._ready = self._run(self.pipeline, frame, toggles, received_s)
 
     def poll(self) -> WorkerOutput | None:
         ready, self._ready = self._ready, None
@@ -98,7 +111,8 @@ class ThreadedWorker(RetargetingWorker):
     """
 
     def __init__(self, pipeline: Pipeline, *, switch_interval_s: float | None = SWITCH_INTERVAL_S) -> None:
-        super().__init__(pipeline)
+        super().__init__()
+        self.pipeline = pipeline
         self._lock = threading.Lock()
         self._wake = threading.Condition(self._lock)
         self._pending: tuple[HandFrame, list[ToggleEvent], float] | None = None
@@ -143,7 +157,7 @@ class ThreadedWorker(RetargetingWorker):
                 frame, toggles, received_s = self._pending
                 self._pending = None
                 self._working = True
-            output = self._run(frame, toggles, received_s)  # the lock is free while the pipeline runs
+            output = self._run(self.pipeline, frame, toggles, received_s)  # the lock is free while the pipeline runs
             with self._lock:
                 self._ready = output
                 self._working = False
