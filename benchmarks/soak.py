@@ -5,10 +5,11 @@
 The control loop runs on the wall clock at ``--rate`` Hz and a new frame arrives every tick (the benchmark
 trajectory, replayed round and round with rising timestamps), so ``--frames`` frames take ``frames / rate``
 seconds (about 17 minutes for the defaults). The retargeting worker runs the Res-GP pipeline of the default
-synthetic operator with the index constraint toggled on and off every 2,000 frames; frames it cannot keep
-up with are dropped (newest frame wins) and counted. Per window of ``--window`` frames it reports the
-resident memory (VmRSS), the pipeline's time per frame and how late the control ticks fired (median and
-p99), and at the end the drift between the first and the last windows. Not part of CI: it takes minutes.
+synthetic operator in a worker process (as ``respilot teleop --realtime``), with the index constraint
+toggled on and off every 2,000 frames; frames it cannot keep up with are dropped (newest frame wins) and
+counted. Per window of ``--window`` frames it reports the resident memory (VmRSS) of the control process and
+of the worker process, the pipeline's time per frame and how late the control ticks fired (median and p99),
+and at the end the drift between the second and the last windows. Not part of CI: it takes minutes.
 """
 
 from __future__ import annotations
@@ -26,19 +27,19 @@ from respilot.calibration.fit import calibrate
 from respilot.calibration.operator import SyntheticOperator
 from respilot.calibration.poses import load_pose_library
 from respilot.config import ResGPConfig, load_config
-from respilot.factory import build_pipeline, build_retargeter
+from respilot.factory import pipeline_recipe
 from respilot.frames import HandFrame
 from respilot.hands.human import HumanHand
 from respilot.hands.robot import RobotHand
 from respilot.io.atomic import write_text_atomic
 from respilot.io.toggles import ToggleEvent
-from respilot.pipeline import Command, Controller, ControllerConfig, LatencyHistogram, LoopRunner, ThreadedWorker
+from respilot.pipeline import Command, Controller, ControllerConfig, LatencyHistogram, LoopRunner, ProcessWorker
 from respilot.pipeline.core import PipelineResult
 
 
-def resident_mb() -> float:
-    """The process's resident set size [MB] (Linux /proc)."""
-    for line in Path("/proc/self/status").read_text().splitlines():
+def resident_mb(pid: int | str = "self") -> float:
+    """A process's resident set size [MB] (Linux /proc)."""
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
         if line.startswith("VmRSS:"):
             return int(line.split()[1]) / 1024.0
     return float("nan")
@@ -103,11 +104,10 @@ def main() -> int:
         operator={"name": operator.name},
         settings=load_config("resgp", expect=ResGPConfig),
     )
-    pipeline = build_pipeline(build_retargeter("resgp", hand, calibration=calibration))
     t, angles = benchmark_trajectory(2000, 0)
     keypoints = HumanHand().keypoints(angles)
     source = EndlessFrames([HandFrame(float(ti), a, k) for ti, a, k in zip(t, angles, keypoints, strict=True)], args.rate)
-    worker = ThreadedWorker(pipeline)
+    worker = ProcessWorker(pipeline_recipe("resgp", hand, calibration=calibration))
     controller = Controller(hand, ControllerConfig(control_rate_hz=args.rate))
     windows = []
     pipeline_ms = LatencyHistogram()
@@ -127,6 +127,7 @@ def main() -> int:
                 "frames_pushed": source.count,
                 "elapsed_s": round(time.perf_counter() - start, 1),
                 "rss_mb": round(resident_mb(), 1),
+                "worker_rss_mb": round(resident_mb(worker.pid or "self"), 1),
                 "processed": stats.frames,
                 "dropped": worker.dropped_frames - dropped_before,
                 "pipeline_median_ms": round(pipeline_ms.percentile(50), 3),
@@ -148,6 +149,7 @@ def main() -> int:
         "processed": sum(w["processed"] for w in windows),
         "dropped": worker.dropped_frames,
         "rss_growth_mb": round(last["rss_mb"] - first["rss_mb"], 1),
+        "worker_rss_growth_mb": round(last["worker_rss_mb"] - first["worker_rss_mb"], 1),
         "pipeline_median_drift_ms": round(last["pipeline_median_ms"] - first["pipeline_median_ms"], 3),
         "tick_late_p99_drift_ms": round(last["tick_late_p99_ms"] - first["tick_late_p99_ms"], 3),
         "windows": windows,

@@ -301,3 +301,35 @@ def test_registry_loads_calibrations(tmp_path: Path, hand: RobotHand, calibratio
     assert isinstance(build_retargeter("gp", hand, calibration=path), LearnedRetargeter)
     with pytest.raises(MissingInputError, match="'gp' needs an operator calibration"):
         build_retargeter("gp", hand)
+
+
+def test_a_schema_1_file_is_read_as_it_was_made(tmp_path: Path, hand: RobotHand, calibration: Calibration) -> None:
+    """respilot 0.1 files kept an HKVM preset and labelled each pose with one cold start from zero."""
+    from respilot.calibration.file import _digest, calibration_to_json
+    from respilot.config import HKVMConfig
+
+    document = calibration_to_json(calibration)
+    old_hkvm = {
+        "method": "hkvm", "beta": 1.6, "gamma": 0.0025, "vectors": [list(v) for v in HKVMConfig().vectors],
+        "solver": "newton", "time_budget_ms": 100.0, "cold_start_both_solvers": True,
+        "newton": {"decrease_tol": 1e-10, "gradient_tol": 1e-9, "max_evals": 30},
+        "slsqp": {"ftol_rel": 1e-6, "xtol_rel": 0.0, "max_evals": 200},
+        "human_hand": {"length_m": 0.19, "breadth_m": 0.085},
+    }  # fmt: skip
+    old = {key: value for key, value in document.items() if key not in ("settings", "sha256")}
+    old.update(schema=1, hkvm=old_hkvm, samples=[{k: v for k, v in s.items() if k != "base_q_rad"} for s in document["samples"]])
+    old["sha256"] = _digest(old)
+    path = tmp_path / "old.json"
+    path.write_text(json.dumps(old))
+    restored = load_calibration(path, hand=hand)
+    assert restored.settings.labels == "cold" and restored.settings.anchors is None
+    assert restored.settings.base.cold_start.seeds == ("rest",) and restored.settings.base.cold_start.solvers == (
+        "newton",
+        "slsqp",
+    )
+    expected = base_labels(calibration.samples, HKVMRetargeter(hand, restored.settings.base), "cold").q_rad
+    np.testing.assert_array_equal(restored.base_q_rad, expected)  # recomputed as schema 1 made them
+    for finger, model in calibration.residual.models.items():
+        np.testing.assert_array_equal(restored.residual.models[finger].targets, model.targets)
+    q = resgp(hand, restored).retarget(calibration.samples[0].frame()).q
+    assert np.isfinite(q).all()

@@ -134,6 +134,11 @@ class ProcessWorker(RetargetingWorker):
             self.errors.append(message)
 
     @property
+    def pid(self) -> int | None:
+        """The worker process's id (for monitoring it)."""
+        return self._process.pid
+
+    @property
     def alive(self) -> bool:
         """Whether the child process is running and answering."""
         return not self._dead and not self._closed and self._process.is_alive()
