@@ -247,6 +247,9 @@ def test_demo_writes_a_report(tmp_path: Path, capsys) -> None:
     assert list(bench["results"]) == list(BENCHMARKS) and bench["trajectory"]["n_frames"] == 120
     calibration = load_calibration(out / "calibration.json")
     assert calibration.settings == load_config("resgp") and calibration.operator == {"name": evaluation["operator"]}
+    assert calibration.warnings  # this operator matched some poses alike (docs/calibration.md) ...
+    for warning in calibration.warnings:
+        assert f"- {warning}" in report  # ... and the report says so, as respilot calibrate would
     assert png_size(out / "workspace.png") == WORKSPACE_PNG_PX
     assert png_size(out / "qualitative.png") == qualitative_png_px(2)
     assert "demo report" in capsys.readouterr().out

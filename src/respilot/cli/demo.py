@@ -48,6 +48,11 @@ def run(args: argparse.Namespace) -> int:
         f"width {100 * profile.width_m:.1f} cm; calibrated on the {len(library)} poses of {library.id} "
         f"(`calibration.json`, Res-GP fit {fit_s:.2f} s).",
         "",
+        *(
+            ["Calibration warnings (as `respilot calibrate` prints them):", "", *[f"- {w}" for w in calibration.warnings], ""]
+            if calibration.warnings
+            else []
+        ),
         markdown_tables(evaluations),
         "![workspace](workspace.png)",
         "",
