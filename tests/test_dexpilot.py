@@ -23,6 +23,7 @@ from respilot.retarget import DEXPILOT_VECTORS, HKVMConfig, HKVMRetargeter, Stat
 from respilot.retarget.dexpilot import DexPilotRetargeter
 from respilot.retarget.dexpilot_heuristics import DexPilotTargets, VectorRoles
 from respilot.retarget.vector_matching import WeightedVectorObjective
+from tests.numerics import finite_differences
 
 TIP = {"thumb": 4, "index": 8, "middle": 12, "ring": 16}
 NO_BUDGET = DexPilotConfig(time_budget_ms=None)  # no test may depend on how fast this machine is
@@ -31,20 +32,6 @@ NO_BUDGET = DexPilotConfig(time_budget_ms=None)  # no test may depend on how fas
 def tip_distance_m(hand: RobotHand, q: np.ndarray, a: str, b: str) -> float:
     positions = hand.keypoint_positions(q)
     return float(np.linalg.norm(positions[hand.keypoint_index(f"{a}_tip")] - positions[hand.keypoint_index(f"{b}_tip")]))
-
-
-def finite_differences(objective: WeightedVectorObjective, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    n = q.shape[0]
-    numeric_g, numeric_h = np.zeros(n), np.zeros((n, n))
-    for j in range(n):
-        step = np.zeros(n)
-        step[j] = 1e-6
-        numeric_g[j] = (objective.value(q + step) - objective.value(q - step)) / 2e-6
-        plus, minus = np.zeros(n), np.zeros(n)
-        objective.value_and_gradient(q + step, plus)
-        objective.value_and_gradient(q - step, minus)
-        numeric_h[:, j] = (plus - minus) / 2e-6
-    return numeric_g, numeric_h
 
 
 def dexpilot_cost(hand: RobotHand, q: np.ndarray, targets: np.ndarray, weights: np.ndarray, gamma: float) -> float:

@@ -32,6 +32,7 @@ from respilot.hands.robot import RobotHand
 from respilot.optim import SlsqpSolver, SolveReport
 from respilot.retarget import DEXPILOT_VECTORS, HKVMRetargeter, KeypointVectors, Status, WarmStartedRetargeter
 from respilot.retarget.vector_matching import WeightedVectorObjective, better_of, cold_start_seeds
+from tests.numerics import finite_differences
 
 from .test_robot_hand import pincer  # noqa: F401  (fixture)
 
@@ -58,20 +59,6 @@ def equation_one(hand: RobotHand, q: np.ndarray, human: np.ndarray, beta: float,
 def fields(report: SolveReport) -> tuple[object, ...]:
     """A report as plain values (its x as a list), comparable with ==."""
     return (report.x.tolist(), report.value, report.status, report.n_evals, report.message)
-
-
-def finite_differences(objective: WeightedVectorObjective, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    n = q.shape[0]
-    numeric_g, numeric_h = np.zeros(n), np.zeros((n, n))
-    for j in range(n):
-        step = np.zeros(n)
-        step[j] = 1e-6
-        numeric_g[j] = (objective.value(q + step) - objective.value(q - step)) / 2e-6
-        plus, minus = np.zeros(n), np.zeros(n)
-        objective.value_and_gradient(q + step, plus)
-        objective.value_and_gradient(q - step, minus)
-        numeric_h[:, j] = (plus - minus) / 2e-6
-    return numeric_g, numeric_h
 
 
 # ------------------------------------------------------------------------------------------- objective
