@@ -77,7 +77,7 @@ def test_bad_inputs_give_one_clear_line(tmp_path: Path, human: HumanHand, capsys
     np.savez(tmp_path / "nan.npz", glove_angles=angles)
     cases.append(("nan.npz", "frame 3: glove angle index_dip_flex is nan"))
     (tmp_path / "junk.npz").write_bytes(b"not a zip")
-    cases.append(("junk.npz", "not a readable .npz"))
+    cases.append(("junk.npz", "is not a readable recording"))
     cases.append(("missing.npz", "does not exist"))
     np.savez(tmp_path / "lengths.npz", glove_angles=np.zeros((5, 20)), keypoints=np.zeros((4, 21, 3)))
     cases.append(("lengths.npz", "different lengths"))

@@ -17,7 +17,8 @@ def test_quickstart_runs(capsys) -> None:
     assert result.q.shape == (16,)  # type: ignore[attr-defined]
     assert "converged" in capsys.readouterr().out
     assert len(blocks) == 2, "the README's second example (calibration and the pipeline)"
-    exec(compile(blocks[1], str(README), "exec"), namespace)  # continues with the first block's names
+    namespace = {}
+    exec(compile(blocks[1], str(README), "exec"), namespace)  # each snippet runs on its own
     assert namespace["result"].constrained == frozenset({"index"})  # type: ignore[attr-defined]
     assert namespace["command"].q.shape == (16,)  # type: ignore[attr-defined]
 

@@ -25,7 +25,15 @@ from respilot.hands.robot import RobotHand
 from respilot.residual.gp import GPResidual, fit_finger_gp
 from respilot.retarget.bases import build_base
 
-__all__ = ["CONFLICT_INPUT_RAD", "CONFLICT_LABEL_RAD", "REPRODUCTION_RAD", "calibrate", "conflicting_poses", "unreproduced_poses"]
+__all__ = [
+    "CONFLICT_INPUT_RAD",
+    "CONFLICT_LABEL_RAD",
+    "REPRODUCTION_RAD",
+    "calibrate",
+    "conflicting_poses",
+    "coverage_warnings",
+    "unreproduced_poses",
+]
 
 CONFLICT_INPUT_RAD = 0.05
 CONFLICT_LABEL_RAD = 0.1
@@ -83,6 +91,24 @@ def unreproduced_poses(datasets: dict[str, FingerDataset], residual: GPResidual)
     return messages
 
 
+def coverage_warnings(samples: tuple[CalibrationSample, ...], library: PoseLibrary) -> list[str]:
+    """Poses of the library that were not recorded, and poses recorded more than once."""
+    ids = [s.pose_id for s in samples]
+    messages = []
+    missing = [p.id for p in library.poses if p.id not in ids]
+    if missing:
+        recorded = len(library) - len(missing)
+        messages.append(
+            f"calibrated on {recorded} of the library's {len(library)} poses; missing: {', '.join(missing)} "
+            "(the fingers they label reach less of the robot's workspace)"
+        )
+    for pose_id in dict.fromkeys(ids):
+        count = ids.count(pose_id)
+        if count > 1:
+            messages.append(f"pose {pose_id} was recorded {count} times; its GPs average the takes (keep the best one)")
+    return messages
+
+
 def calibrate(
     samples: tuple[CalibrationSample, ...],
     hand: RobotHand,
@@ -109,7 +135,7 @@ def calibrate(
     say(f"labelling {len(samples)} poses with the {method_of(settings.base)} base ({settings.labels})")
     labels = base_labels(samples, build_base(settings.base, hand), settings.labels)
     datasets = build_datasets(samples, labels.q_rad, hand)
-    warnings = conflicting_poses(datasets)
+    warnings = coverage_warnings(samples, library) + conflicting_poses(datasets)
     residual, direct = {}, {}
     for finger, data in datasets.items():
         say(f"fitting {finger} ({len(data.pose_ids)} poses)")

@@ -58,7 +58,7 @@ def run(args: argparse.Namespace) -> int:
             "matching_error_deg": operator.matching_error_deg,
         }
     else:
-        samples = recorded_samples(args.recording, library)
+        samples = recorded_samples(args.recording, library, args.side)
         who = {"name": args.operator_name or Path(args.recording).stem, "synthetic": False, "recording": str(args.recording)}
         say(f"recorded calibration {args.recording}: {len(samples)} poses")
     say(f"fitting one GP per finger ({settings.gp.fitter}) ...")
@@ -73,22 +73,47 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def recorded_samples(path: Path, library: Any) -> Any:
-    """Samples from a recorded calibration: pose_ids (P,), glove_angles (P, 20) [rad], optional keypoints (P, 21, 3)."""
+RECORDING_FORMAT = (
+    "an .npz with pose_ids (P,) (the library's pose ids as strings, one per recorded pose, in any order) and "
+    "glove_angles (P, 20) [rad] and/or keypoints (P, 21, 3) [m, any frame]"
+)
+
+
+def recorded_samples(path: Path, library: Any, side: str = "right") -> Any:
+    """Samples from a recorded calibration (see :data:`RECORDING_FORMAT`); keypoint-only recordings (a camera)
+    get their glove angles from the inverse human model."""
     from respilot.calibration.recording import make_samples
     from respilot.frames import canonicalize_keypoints
+    from respilot.hands.human_inverse import glove_angles_from_keypoints
+    from respilot.io.recording import Recording, check_not_image_landmarks, check_side
 
+    if not path.exists():
+        raise InvalidInputError(f"calibration recording {path} does not exist")
     try:
         archive = np.load(path, allow_pickle=False)
     except (OSError, ValueError) as error:
-        raise InvalidInputError(f"calibration recording {path} cannot be read: {error}") from None
+        raise InvalidInputError(f"calibration recording {path} cannot be read ({error}); it must be {RECORDING_FORMAT}") from None
+    if not isinstance(archive, np.lib.npyio.NpzFile):
+        raise InvalidInputError(f"calibration recording {path} is a bare array; it must be {RECORDING_FORMAT}")
     with archive:
-        missing = [key for key in ("pose_ids", "glove_angles") if key not in archive.files]
-        if missing:
-            raise InvalidInputError(f"calibration recording {path} lacks {missing} (it has {archive.files})")
+        if "pose_ids" not in archive.files or not {"glove_angles", "keypoints"} & set(archive.files):
+            raise InvalidInputError(f"calibration recording {path} has {archive.files}; it must be {RECORDING_FORMAT}")
         pose_ids = [str(p) for p in archive["pose_ids"]]
-        angles = np.asarray(archive["glove_angles"], dtype=np.float64)
-        keypoints = canonicalize_keypoints(archive["keypoints"]) if "keypoints" in archive.files else None
+        keypoints = None
+        if "keypoints" in archive.files:
+            raw = np.asarray(archive["keypoints"], dtype=np.float64)
+            if raw.ndim == 3 and raw.shape[1:] == (21, 3):
+                check_not_image_landmarks(raw, path)
+                check_side(Recording(np.arange(len(raw)) / 100.0, raw, None), side, path)
+            try:
+                keypoints = canonicalize_keypoints(raw, side=side)
+            except InvalidInputError as error:
+                raise InvalidInputError(f"calibration recording {path}: keypoints: {error}") from None
+        if "glove_angles" in archive.files:
+            angles = np.asarray(archive["glove_angles"], dtype=np.float64)
+        else:
+            assert keypoints is not None
+            angles = glove_angles_from_keypoints(keypoints, canonical=True)
     return make_samples(library, pose_ids, angles, keypoints)
 
 
@@ -107,7 +132,9 @@ def register(commands: argparse._SubParsersAction) -> None:  # type: ignore[type
     source = calibrate.add_mutually_exclusive_group(required=True)
     source.add_argument("--synthetic", action="store_true", help="a synthetic operator matches the poses")
     source.add_argument(
-        "--recording", type=Path, help="recorded calibration .npz: pose_ids, glove_angles [rad], optional keypoints"
+        "--recording",
+        type=Path,
+        help="recorded calibration .npz: pose_ids (the library's ids) and glove_angles [rad] and/or keypoints [m] (a camera)",
     )
     calibrate.add_argument("--out", type=Path, required=True, help="calibration file to write (JSON)")
     calibrate.add_argument("--library", default="allegro_right_v2", help="calibration pose library (default: allegro_right_v2)")
@@ -125,12 +152,18 @@ def register(commands: argparse._SubParsersAction) -> None:  # type: ignore[type
     calibrate.add_argument("--hand-length", type=float, default=0.19, help="synthetic operator: hand length [m]")
     calibrate.add_argument("--hand-breadth", type=float, default=0.085, help="synthetic operator: hand breadth [m]")
     calibrate.add_argument("--matching-error-deg", type=float, default=3.0, help="synthetic operator: per-pose error [deg]")
+    calibrate.add_argument("--side", choices=("right", "left"), default="right", help="which hand recorded keypoints show")
     calibrate.add_argument("--quiet", action="store_true", help="no progress output")
     add_hand_options(calibrate)
     calibrate.set_defaults(run=run)
 
     sheet = commands.add_parser("calibration-sheet", help="render the calibration poses (robot beside human) as a PNG")
-    sheet.add_argument("--out", type=Path, default=Path("docs/calibration_poses.png"), help="PNG to write")
+    sheet.add_argument(
+        "--out",
+        type=Path,
+        default=Path("calibration_poses.png"),
+        help="PNG to write (default: calibration_poses.png in this folder)",
+    )
     sheet.add_argument("--library", default="allegro_right_v2", help="calibration pose library")
     add_hand_options(sheet)
     sheet.set_defaults(run=run_sheet)

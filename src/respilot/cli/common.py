@@ -9,7 +9,7 @@ from typing import Any
 
 from respilot.errors import InvalidInputError
 
-__all__ = ["add_hand_options", "load_hand", "say"]
+__all__ = ["add_hand_options", "check_calibration_use", "load_hand", "say"]
 
 
 def load_hand(args: argparse.Namespace) -> Any:
@@ -32,3 +32,17 @@ def add_hand_options(command: argparse.ArgumentParser) -> None:
 def say(text: str) -> None:
     """A progress line on stderr."""
     print(text, file=sys.stderr, flush=True)
+
+
+CALIBRATED_METHODS = ("joint", "nn", "gp", "resnn", "resgp")
+
+
+def check_calibration_use(method: str, calibration: object) -> None:
+    """Refuse a calibration file for a method that would ignore it (a silent no-op misleads)."""
+    from respilot.errors import ConfigError
+
+    if calibration is not None and method not in CALIBRATED_METHODS:
+        raise ConfigError(
+            f"method {method!r} does not use an operator calibration; drop --calibration, or choose one that does: "
+            f"{', '.join(CALIBRATED_METHODS)}"
+        )

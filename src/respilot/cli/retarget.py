@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from respilot.cli.common import add_hand_options, load_hand
+from respilot.cli.common import add_hand_options, check_calibration_use, load_hand
 from respilot.config.load import METHODS
 from respilot.errors import InvalidInputError
 from respilot.progress import Progress
@@ -17,10 +17,12 @@ PROGRESS_MIN_FRAMES = 200
 
 def run(args: argparse.Namespace) -> int:
     from respilot.factory import build_retargeter
-    from respilot.io.recording import load_recording, save_retargeted
+    from respilot.io.recording import check_side, load_recording, save_retargeted
     from respilot.retarget.base import Status
 
+    check_calibration_use(args.method, args.calibration)
     recording = load_recording(args.input)
+    check_side(recording, args.side, args.input)
     hand = load_hand(args)
     retargeter = build_retargeter(args.method, hand, preset=args.preset, calibration=args.calibration)
     recording = recording.completed(retargeter.human_hand, side=args.side, derive_angles=retargeter.needs_glove_angles)
@@ -37,7 +39,9 @@ def run(args: argparse.Namespace) -> int:
                 frame = recording.frame(i, side=args.side)
             except InvalidInputError as error:
                 if args.on_bad_frame == "error":
-                    raise InvalidInputError(f"{args.input}: frame {i}: {error}") from None
+                    raise InvalidInputError(
+                        f"{args.input}: frame {i}: {error}; pass --on-bad-frame hold to hold the previous command for such frames"
+                    ) from None
                 q[i] = q[i - 1] if i else hand.clip(np.zeros(hand.n_joints))
                 cost[i], time_ms[i] = np.nan, 0.0
                 status.append(str(Status.HELD))
@@ -67,9 +71,15 @@ def run(args: argparse.Namespace) -> int:
 
 def register(commands: argparse._SubParsersAction) -> None:  # type: ignore[type-arg,unused-ignore]
     retarget = commands.add_parser("retarget", help="retarget a recorded sequence (.npz) offline")
-    retarget.add_argument("input", type=Path, help="recording with keypoints (T,21,3) [m] and/or glove_angles (T,20) [rad]")
+    retarget.add_argument(
+        "input",
+        type=Path,
+        help="recording: .npz with keypoints (T,21,3) [m] and/or glove_angles (T,20) [rad] and t (T,) [s], or .npy keypoints",
+    )
     retarget.add_argument("--out", type=Path, required=True, help="output .npz (q, joint_names, status, cost, time_ms, t)")
-    retarget.add_argument("--method", default="hkvm", choices=tuple(METHODS), help="retargeting method (default: hkvm)")
+    retarget.add_argument(
+        "--method", default="hkvm", choices=tuple(METHODS), help=f"retargeting method: {', '.join(METHODS)} (default: hkvm)"
+    )
     retarget.add_argument(
         "--preset", help="settings instead of the method's shipped preset: a preset name (e.g. hkvm_paper) or a YAML file"
     )

@@ -1,27 +1,85 @@
-"""``respilot teleop``: the real-time pipeline (Algorithm 2, the worker, the 300 Hz filter) on a recording."""
+"""``respilot teleop``: the real-time pipeline (Algorithm 2, the worker, the 300 Hz filter) on a recording.
+
+The recording is checked before anything runs: ``t`` must increase and be in seconds, the keypoints must
+be of the ``--side`` given, scripted toggle times must fall inside the recording (they count from its first
+frame), keys need the wall clock, and a constraint distance must be one the fingers can reach. The command
+recording keeps the recording's own times and stores, per tick, the command (the filtered target), the
+desired configuration q_c it moves toward, and R_c.
+"""
 
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-from respilot.cli.common import add_hand_options, load_hand
+from respilot.cli.common import add_hand_options, check_calibration_use, load_hand
 from respilot.config.load import METHODS
-from respilot.errors import InvalidInputError, UnknownNameError
+from respilot.errors import ConfigError, InvalidInputError, UnknownNameError
+
+
+def _scripted_toggles(items: list[str], fingers: tuple[str, ...], duration_s: float, t0: float) -> Any:
+    from respilot.io.toggles import ScriptedToggles, ToggleEvent
+
+    events = []
+    for item in items:
+        time_text, _, finger = item.partition(":")
+        try:
+            time_s = float(time_text)
+        except ValueError:
+            raise InvalidInputError(f"--toggle takes TIME:FINGER (e.g. 1.5:index), got {item!r}") from None
+        if finger not in fingers:
+            raise UnknownNameError("constrained finger", finger, fingers)
+        if time_s < 0:
+            raise InvalidInputError(
+                f"--toggle {item}: toggle times count from the recording's first frame and cannot be negative"
+            )
+        if time_s > duration_s:
+            raise InvalidInputError(
+                f"--toggle {item}: {time_s:g} s is after the recording ends ({duration_s:.3g} s after its start); "
+                f"toggle times count from the recording's first frame (its t = {t0:.6g}), not from t = 0"
+            )
+        events.append(ToggleEvent(time_s, finger, "scripted"))
+    return ScriptedToggles(events)
+
+
+def _check_distance(hand: Any, distance_m: float) -> None:
+    from respilot.constraints import ConstraintProjector
+
+    reach = ConstraintProjector(hand).reachable_distances_m()
+    if all(distance_m > 1.05 * high for _, high in reach.values()):  # 5 %: sampling underestimates the range
+        widest = ", ".join(f"{f} {high:.3f} m" for f, (_, high) in reach.items())
+        raise ConfigError(f"--distance {distance_m:g}: no fingertip can be that far from the thumb tip (at most: {widest})")
+    for finger, (low, high) in reach.items():
+        if not 0.95 * low <= distance_m <= 1.05 * high:
+            print(
+                f"warning: --distance {distance_m:g}: the {finger} tip reaches {low:.3f}-{high:.3f} m from the thumb tip",
+                file=sys.stderr,
+            )
 
 
 def run(args: argparse.Namespace) -> int:
     from respilot.calibration.file import load_calibration
     from respilot.factory import build_pipeline, build_retargeter, human_hand_of, pipeline_recipe, resolve_config
-    from respilot.io.recording import load_recording
-    from respilot.io.toggles import EvdevToggles, ScriptedToggles, TerminalToggles, ToggleEvent
+    from respilot.io.recording import check_side, check_timeline, load_recording
+    from respilot.io.toggles import EvdevToggles, TerminalToggles
     from respilot.pipeline import Controller, ControllerConfig, LoopRunner, ProcessWorker, RecordedFrames, RecordingSink
 
     hand = load_hand(args)
     method = args.method or ("resgp" if args.calibration else "hkvm")
+    check_calibration_use(method, args.calibration)
+    if args.keys and not args.realtime:
+        raise ConfigError("--keys needs --realtime: without it the recording replays faster than anyone can type")
+    if not (np.isfinite(args.distance) and args.distance > 0):
+        raise ConfigError(f"--distance must be a positive distance in metres, got {args.distance}")
+    _check_distance(hand, args.distance)
+    source = load_recording(args.recording)
+    check_timeline(source, args.recording)
+    check_side(source, args.side, args.recording)
     calibration = load_calibration(args.calibration, hand=hand) if args.calibration else None
     in_process = args.realtime and args.worker == "process"
     pipeline: object
@@ -35,40 +93,48 @@ def run(args: argparse.Namespace) -> int:
         retargeter = build_retargeter(method, hand, preset=args.preset, calibration=calibration)
         human, needs_angles = retargeter.human_hand, retargeter.needs_glove_angles
         pipeline = build_pipeline(retargeter, distance_m=args.distance, constrained=args.constrain)
-    recording = load_recording(args.recording).completed(human, derive_angles=needs_angles)
-    frames = [recording.frame(i) for i in range(len(recording))]
+    recording = source.completed(human, side=args.side, derive_angles=needs_angles)
+    frames, bad = [], 0
+    for i in range(len(recording)):
+        try:
+            frames.append(recording.frame(i, side=args.side))
+        except InvalidInputError as error:
+            if args.on_bad_frame == "error":
+                raise InvalidInputError(
+                    f"{args.recording}: frame {i} (t = {recording.t_s[i]:.6g}): {error}; pass --on-bad-frame hold to skip "
+                    "such frames (the previous command is held)"
+                ) from None
+            bad += 1
+    if not frames:
+        raise InvalidInputError(f"{args.recording}: no usable frame")
     fingers = tuple(f for f in hand.fingertips if f != "thumb")
-    toggles: object = None
+    t0, duration = float(source.t_s[0]), float(source.t_s[-1] - source.t_s[0])
+    toggles: list[Any] = []
+    if args.toggle:
+        toggles.append(_scripted_toggles(args.toggle, fingers, duration, t0))
     if args.pedal:
-        toggles = EvdevToggles(args.pedal, grab=True)
-    elif args.keys:
-        toggles = TerminalToggles()
+        toggles.append(EvdevToggles(args.pedal, grab=True))
+    if args.keys:
+        toggles.append(TerminalToggles())
         print("keys 1 / 2 / 3 toggle the index / middle / ring constraint", file=sys.stderr)
-    elif args.toggle:
-        events = []
-        for item in args.toggle:
-            time_text, _, finger = item.partition(":")
-            try:
-                events.append(ToggleEvent(float(time_text), finger, "scripted"))
-            except ValueError:
-                raise InvalidInputError(f"--toggle takes TIME:FINGER (e.g. 1.5:index), got {item!r}") from None
-            if finger not in fingers:
-                raise UnknownNameError("constrained finger", finger, fingers)
-        toggles = ScriptedToggles(events)
     if in_process:
         print("starting the retargeting worker process ...", file=sys.stderr, flush=True)
         pipeline = ProcessWorker(recipe)
     config = ControllerConfig(control_rate_hz=args.rate, max_joint_speed_rad_s=args.speed_limit)
-    sink = RecordingSink(args.out, hand.joint_names)
-    duration = float(recording.t_s[-1] - recording.t_s[0]) + 2.0 / args.rate  # the last frame gets a tick
+    sink = RecordingSink(args.out, hand.joint_names, fingers=fingers, time_offset_s=t0)
     runner = LoopRunner(Controller(hand, config), pipeline, RecordedFrames(frames), sink, toggles=toggles)  # type: ignore[arg-type]
     try:
-        stats = runner.run(duration_s=duration, realtime=args.realtime)
+        stats = runner.run(duration_s=duration + 2.0 / args.rate, realtime=args.realtime)  # the last frame gets a tick
     finally:
-        if toggles is not None:
-            toggles.close()  # type: ignore[attr-defined]
+        for toggle_source in toggles:
+            toggle_source.close()
         if in_process:
             pipeline.close()  # type: ignore[attr-defined]
+    _report(args, method, stats, bad)
+    return 0
+
+
+def _report(args: argparse.Namespace, method: str, stats: Any, bad: int) -> None:
     totals = np.array([r.timings.total_ms for r in stats.results]) if stats.results else np.zeros(1)
     statuses: dict[str, int] = {}
     for result in stats.results:
@@ -81,6 +147,8 @@ def run(args: argparse.Namespace) -> int:
     )
     if args.realtime:
         print(f"ticks late: median {stats.tick_late.percentile(50):.3f} ms, p99 {stats.tick_late.percentile(99):.3f} ms")
+    if bad:
+        print(f"warning: {bad} bad frames skipped (--on-bad-frame hold): the previous command was held", file=sys.stderr)
     if stats.late_ticks:
         print(f"warning: {stats.late_ticks} control ticks ran more than a period late", file=sys.stderr)
     for error in stats.errors:
@@ -88,22 +156,44 @@ def run(args: argparse.Namespace) -> int:
     held = [r for r in stats.results if str(r.status) == "held"]
     for result in held[:5]:
         print(f"warning: frame t={result.frame_timestamp_s:.3f} s held: {result.message}", file=sys.stderr)
+    infeasible = sum(1 for r in stats.results if str(r.status) == "infeasible")
+    if infeasible:
+        print(f"warning: the constraints could not be met in {infeasible} frames (status infeasible)", file=sys.stderr)
     print(f"wrote {args.out}")
-    return 0
 
 
 def register(commands: argparse._SubParsersAction) -> None:  # type: ignore[type-arg,unused-ignore]
     teleop = commands.add_parser("teleop", help="run the real-time pipeline (Algorithm 2 + filter) on a recording")
-    teleop.add_argument("--recording", type=Path, required=True, help="operator recording (.npz, as for retarget)")
-    teleop.add_argument("--out", type=Path, required=True, help="command recording to write (.npz: t, q, status, joint_names)")
+    # "-1:index" is a (bad) toggle, not an option: let it through to the check that says why
+    teleop._negative_number_matcher = re.compile(r"^-\d+(\.\d*)?(:\w*)?$|^-\.\d+(:\w*)?$")
+    teleop.add_argument("--recording", type=Path, required=True, help="operator recording (.npz or .npy, as for retarget)")
+    teleop.add_argument(
+        "--out", type=Path, required=True, help="command recording to write (.npz: t, q, q_c, status, constrained, joint_names)"
+    )
     teleop.add_argument("--method", choices=tuple(METHODS), help="method (default: resgp with --calibration, else hkvm)")
     teleop.add_argument("--preset", help="settings instead of the method's shipped preset (a name or a YAML file)")
-    teleop.add_argument("--calibration", type=Path, help="operator calibration file (for the learned methods)")
-    teleop.add_argument("--toggle", nargs="+", metavar="TIME:FINGER", help="scripted constraint toggles, e.g. 1.5:index 4:index")
-    teleop.add_argument("--keys", action="store_true", help="toggle with keys 1/2/3 in this terminal (use with --realtime)")
+    teleop.add_argument("--calibration", type=Path, help="operator calibration file (for joint and the learned methods)")
+    teleop.add_argument(
+        "--toggle",
+        nargs="+",
+        metavar="TIME:FINGER",
+        help="scripted constraint toggles, seconds from the recording's first frame, e.g. 1.5:index 4:index",
+    )
+    teleop.add_argument("--keys", action="store_true", help="toggle with keys 1/2/3 in this terminal (needs --realtime)")
     teleop.add_argument("--pedal", type=Path, help="toggle with a foot pedal: its /dev/input/eventN device")
     teleop.add_argument("--constrain", nargs="*", default=[], metavar="FINGER", help="fingers constrained from the start")
-    teleop.add_argument("--distance", type=float, default=0.01, help="fingertip-to-thumb distance of a constraint [m]")
+    teleop.add_argument(
+        "--distance", type=float, default=0.01, help="fingertip-to-thumb distance of a constraint [m] (default 0.01)"
+    )
+    teleop.add_argument(
+        "--side", choices=("right", "left"), default="right", help="which hand the keypoints show (default right)"
+    )
+    teleop.add_argument(
+        "--on-bad-frame",
+        choices=("error", "hold"),
+        default="error",
+        help="a frame with NaN/out-of-range data: stop with an error naming it (default) or skip it, holding the command",
+    )
     teleop.add_argument("--rate", type=float, default=300.0, help="control rate [Hz] (default 300)")
     teleop.add_argument("--speed-limit", type=float, help="per-joint command speed limit [rad/s]")
     teleop.add_argument(

@@ -163,6 +163,19 @@ class ConstraintProjector:
             residuals = self._residuals_at(problem, q)
         return ConstraintResult(q, status, _squared(q - q_d), _worst(residuals), problem.n_evals, _ms(start), message)
 
+    def reachable_distances_m(self, *, samples: int = 4000, seed: int = 0) -> dict[str, tuple[float, float]]:
+        """Per constrainable finger, the (smallest, largest) fingertip-to-thumb-tip distance [m] over ``samples``
+        seeded configurations inside the limits: where a constraint's d can lie (sampling finds a slightly
+        narrower range than the true one)."""
+        rng = np.random.default_rng(seed)
+        q = self.hand.lower_rad + rng.uniform(size=(samples, self.hand.n_joints)) * (self.hand.upper_rad - self.hand.lower_rad)
+        thumb, out = self.hand.fingertips[THUMB], {}
+        tips = np.stack([self.hand.keypoint_positions(qi) for qi in q])
+        for finger in self.fingers:
+            distance = np.linalg.norm(tips[:, self.hand.fingertips[finger]] - tips[:, thumb], axis=1)
+            out[finger] = (float(distance.min()), float(distance.max()))
+        return out
+
     def residuals(self, q: NDArray[np.float64], constrained: Collection[str]) -> NDArray[np.float64]:
         """Signed ||tip_i - tip_thumb|| - d [m] for each finger of ``constrained`` (sorted as self.fingers)."""
         q = self._check_q(q, "q")

@@ -1,9 +1,16 @@
-"""Recorded operator sequences (``.npz``) in, retargeted robot sequences out.
+"""Recorded operator sequences (``.npz`` or ``.npy``) in, retargeted robot sequences out.
 
-Input: ``keypoints`` (T, 21, 3) [m], MediaPipe order, any frame (canonicalised per frame), and/or
-``glove_angles`` (T, 20) [rad], glove order; optionally ``t`` (T,) [s]. Output: ``q`` (T, n) in the
-hand's joint order, ``joint_names``, per-frame ``status``, ``cost``, ``time_ms``, plus ``t`` and
-``method``. Used by ``respilot retarget``.
+Input: an ``.npz`` with ``keypoints`` (T, 21, 3) [m], MediaPipe order, any frame (canonicalised per frame),
+and/or ``glove_angles`` (T, 20) [rad], glove order, and optionally ``t`` (T,) [s]; or an ``.npy`` array of
+keypoints (T, 21, 3) (frames at 100 Hz). Output: ``q`` (T, n) in the hand's joint order, ``joint_names``,
+per-frame ``status``, ``cost``, ``time_ms``, plus ``t`` and ``method``. Used by ``respilot retarget``,
+``teleop`` and ``evaluate``.
+
+The common camera mistakes are caught here, before a solver sees them: keypoints in millimetres or
+centimetres (:mod:`respilot.frames`), MediaPipe's image-normalised landmarks instead of its world
+landmarks (:func:`check_not_image_landmarks`), and a left hand given as a right one or the reverse
+(:func:`check_side`: a finger's middle joint cannot bend backwards). A replay also needs a time line
+that increases, in seconds (:func:`check_timeline`).
 """
 
 from __future__ import annotations
@@ -97,15 +104,37 @@ class _CanonicalRecording(Recording):
         return HandFrame(float(self.t_s[i]), angles, keypoints)
 
 
+FORMATS = (
+    ".npz with keypoints (T, 21, 3) [m] and/or glove_angles (T, 20) [rad] and optional t (T,) [s], or .npy keypoints (T, 21, 3)"
+)
+
+
+def _open(path: Path) -> object:
+    if not path.exists():
+        raise InvalidInputError(f"recording {path} does not exist")
+    head = path.read_bytes()[:8] if path.is_file() else b""
+    if head[:1] in (b"{", b"[") or path.suffix.lower() == ".json":
+        raise InvalidInputError(f"recording {path} is JSON; respilot reads an {FORMATS}")
+    try:
+        return np.load(path, allow_pickle=False)
+    except (OSError, ValueError, zipfile.BadZipFile) as error:
+        reason = "it holds Python objects, which respilot does not load" if "allow_pickle" in str(error) else str(error)
+        raise InvalidInputError(f"recording {path} is not a readable recording ({reason}); respilot reads an {FORMATS}") from None
+
+
 def load_recording(path: str | Path) -> Recording:
     """Read and check a recording; every error names the file and the offending array."""
     path = Path(path)
-    try:
-        archive = np.load(path, allow_pickle=False)
-    except FileNotFoundError:
-        raise InvalidInputError(f"recording {path} does not exist") from None
-    except (OSError, ValueError, zipfile.BadZipFile) as error:
-        raise InvalidInputError(f"recording {path} is not a readable .npz file: {error}") from None
+    archive = _open(path)
+    if isinstance(archive, np.ndarray):
+        array = np.asarray(archive, dtype=np.float64) if archive.dtype.kind in "fiu" else None
+        if array is None or array.ndim != 3 or array.shape[1:] != (N_KEYPOINTS, 3):
+            raise InvalidInputError(
+                f"{path}: an .npy recording must be keypoints of shape (T, {N_KEYPOINTS}, 3), got {archive.shape}"
+            )
+        check_not_image_landmarks(array, path)
+        return Recording(np.arange(len(array)) / DEFAULT_RATE_HZ, array, None)
+    assert isinstance(archive, np.lib.npyio.NpzFile)
     with archive:
         names = set(archive.files)
         if not names & {"keypoints", "glove_angles"}:
@@ -133,7 +162,77 @@ def load_recording(path: str | Path) -> Recording:
         raise InvalidInputError(f"{path}: t must have shape ({n},), got {t_s.shape}")
     elif not np.isfinite(t_s).all():
         raise InvalidInputError(f"{path}: t has non-finite values (first at frame {int(np.flatnonzero(~np.isfinite(t_s))[0])})")
+    if keypoints is not None:
+        check_not_image_landmarks(keypoints, path)
     return Recording(t_s, keypoints, angles)
+
+
+def check_not_image_landmarks(keypoints: NDArray[np.float64], source: object) -> None:
+    """Refuse MediaPipe's image-normalised landmarks: x and y are fractions of the image and z is measured
+    from the wrist (so the wrist's z is exactly 0 in every frame); only its world landmarks are in metres."""
+    finite = np.isfinite(keypoints).all(axis=(1, 2))
+    if not finite.any():
+        return
+    points = keypoints[finite]
+    wrist_z_zero = np.all(points[:, 0, 2] == 0.0)
+    in_image = np.all((points[..., :2] >= 0.0) & (points[..., :2] <= 1.0))
+    if wrist_z_zero and in_image and np.any(points[:, 0, :2] != 0.0):
+        raise InvalidInputError(
+            f"{source}: these keypoints look like MediaPipe's image-normalised landmarks (x, y fractions of the image, "
+            "the wrist's z exactly 0 in every frame); give its world landmarks (metres) instead"
+        )
+
+
+# PIP flexion below this is not a human finger's (its range starts at 0 deg; the few degrees of laxity some
+# people have are far from it): a frame whose index-to-pinky PIPs average below it bends them backwards.
+_BACKWARDS_PIP_RAD = -0.35
+
+
+def check_side(recording: Recording, side: str, source: object) -> None:
+    """Refuse keypoints of the other hand: read as the wrong side, a hand's fingers bend backwards.
+
+    Among the frames whose fingers are clearly bent one way or the other (mean PIP flexion beyond 20 deg),
+    if most bend backwards the recording is of the other hand. Frames with straight fingers say nothing.
+    """
+    if recording.keypoints_m is None or side not in ("right", "left"):
+        return
+    finite = np.isfinite(recording.keypoints_m).all(axis=(1, 2))
+    rows = np.flatnonzero(finite)[:: max(1, int(finite.sum()) // 400)]  # a few hundred frames decide
+    if rows.size == 0:
+        return
+    try:
+        angles = glove_angles_from_keypoints(recording.keypoints_m[rows], side=side)
+    except InvalidInputError:
+        return  # a degenerate frame: left to the per-frame errors
+    pip = angles[:, [6, 10, 14, 18]].mean(axis=1)
+    backwards, forwards = int(np.sum(pip < _BACKWARDS_PIP_RAD)), int(np.sum(pip > -_BACKWARDS_PIP_RAD))
+    if backwards > forwards and backwards >= 3:
+        other = "left" if side == "right" else "right"
+        raise InvalidInputError(
+            f"{source}: these keypoints look like a {other} hand: read as a {side} hand its fingers bend backwards in "
+            f"{backwards} of {rows.size} sampled frames; pass --side {other}"
+        )
+
+
+def check_timeline(recording: Recording, source: object) -> None:
+    """A replay needs ``t`` in seconds, strictly increasing (a frame rate between 1 Hz and 10 kHz)."""
+    steps = np.diff(recording.t_s)
+    bad = np.flatnonzero(steps <= 0.0)
+    if bad.size:
+        k = int(bad[0]) + 1
+        raise InvalidInputError(
+            f"{source}: t must increase from frame to frame, but frame {k} (t = {recording.t_s[k]:.6g}) is not after "
+            f"frame {k - 1} (t = {recording.t_s[k - 1]:.6g})"
+        )
+    if steps.size:
+        step = float(np.median(steps))
+        if step > 1.0:
+            unit = " (is it in milliseconds?)" if 1.0 < step <= 1000.0 else ""
+            raise InvalidInputError(f"{source}: t must be in seconds, but its median step is {step:.6g}{unit}")
+        if step < 1e-4:
+            raise InvalidInputError(
+                f"{source}: t must be in seconds, but its median step is {step:.3g} (a frame rate above 10 kHz)"
+            )
 
 
 def _float_array(archive: np.lib.npyio.NpzFile, key: str, path: Path) -> NDArray[np.float64]:

@@ -56,12 +56,16 @@ class Command(NamedTuple):
         status: ``converged`` normally; ``stale`` while holding for lack of input; the pipeline's status
             (``held``, ``infeasible``, ...) when the latest frame had a problem.
         message: why, when not converged.
+        q_c: (n,) the latest desired configuration the filter moves toward (None before the first).
+        constrained: R_c of the latest pipeline result.
     """
 
     time_s: float
     q: NDArray[np.float64]
     status: Status
     message: str
+    q_c: NDArray[np.float64] | None = None
+    constrained: frozenset[str] = frozenset()
 
 
 class Controller:
@@ -97,7 +101,13 @@ class Controller:
         """One control tick at control-clock time ``now_s``."""
         if self._received_s is None or now_s - self._received_s > self.config.stale_timeout_s:
             waited = "no frame yet" if self._received_s is None else f"no frame for {now_s - self._received_s:.3f} s"
-            return Command(now_s, self.filter.hold(), Status.STALE, f"input stale ({waited}); holding the last command")
+            return Command(
+                now_s,
+                self.filter.hold(),
+                Status.STALE,
+                f"input stale ({waited}); holding the last command",
+                *self._latest_fields(),
+            )
         previous = self.filter.value
         target = self.filter.tick(self._latest_q_c)
         if self._max_step is not None:
@@ -107,7 +117,12 @@ class Controller:
         status, message = Status.CONVERGED, ""
         if self._latest is not None and self._latest.status not in (Status.CONVERGED, Status.ROUNDOFF):
             status, message = self._latest.status, self._latest.message
-        return Command(now_s, target, status, message)
+        return Command(now_s, target, status, message, *self._latest_fields())
+
+    def _latest_fields(self) -> tuple[NDArray[np.float64] | None, frozenset[str]]:
+        if self._latest is None:
+            return None, frozenset()
+        return self._latest_q_c.copy(), self._latest.constrained
 
     def reset(self) -> None:
         self.filter.reset()

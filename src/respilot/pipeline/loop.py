@@ -16,7 +16,7 @@ results. How late each tick fired (wall clock) is recorded in :attr:`RunStats.ti
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Protocol
 
@@ -95,7 +95,7 @@ class LoopRunner:
         pipeline: what the worker runs (or a ready :class:`RetargetingWorker`, which the caller closes).
         source: where frames come from.
         sink: where commands go (closed at the end of :meth:`run`).
-        toggles: where toggle events come from (pedals, keys, a script), or None.
+        toggles: where toggle events come from (pedals, keys, a script): a source, several, or None.
         rate_hz: the control rate (default: the controller's).
         clock, sleep: the wall clock and how to wait on it (injected in tests).
         on_result: called with each pipeline result the controller takes (a live view, a recorder, a
@@ -109,7 +109,7 @@ class LoopRunner:
         source: FrameSource,
         sink: CommandSink,
         *,
-        toggles: ToggleSource | None = None,
+        toggles: ToggleSource | Sequence[ToggleSource] | None = None,
         rate_hz: float | None = None,
         clock: Callable[[], float] = time.monotonic,
         sleep: Callable[[float], None] = time.sleep,
@@ -119,7 +119,8 @@ class LoopRunner:
         self.pipeline = pipeline
         self.source = source
         self.sink = sink
-        self.toggles = toggles
+        sources = () if toggles is None else (tuple(toggles) if isinstance(toggles, (list, tuple)) else (toggles,))
+        self.toggles: tuple[ToggleSource, ...] = sources
         self.rate_hz = rate_hz if rate_hz is not None else controller.config.control_rate_hz
         self.clock = clock
         self.sleep = sleep
@@ -154,11 +155,11 @@ class LoopRunner:
                     stats.tick_late.add(late_s * 1e3)
                     if late_s > period:
                         stats.late_ticks += 1
-                if self.toggles is not None:
+                for source in self.toggles:
                     try:
                         # a live source (keys, pedal) stamps events on the wall clock, a script on control time
-                        live = realtime and getattr(self.toggles, "live", False)
-                        pending.extend(self.toggles.poll(self.clock() if live else now))
+                        live = realtime and getattr(source, "live", False)
+                        pending.extend(source.poll(self.clock() if live else now))
                     except Exception as error:
                         stats.error("toggles", now, error)
                 try:
