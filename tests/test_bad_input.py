@@ -318,3 +318,13 @@ def test_evaluate_a_recording_too_short_for_a_workspace(
     )
     code, _, err = run(capsys, *argv)
     assert code == 2 and "only 50 usable frames of 50" in err and "at least 100" in err
+
+
+def test_a_live_frame_of_image_landmarks_is_refused() -> None:
+    from respilot.errors import InvalidInputError
+    from respilot.frames import HandFrame
+
+    points = HumanHand().keypoints(np.zeros(20))[:, [1, 2, 0]] + [0.5, 0.4, 0.0]  # x, y in the image, wrist z = 0
+    with pytest.raises(InvalidInputError, match="HandFrame.from_keypoints: .* image-normalised landmarks"):
+        HandFrame.from_keypoints(points)
+    HandFrame.from_keypoints(points + [0.0, 0.0, 0.3])  # the same hand in metres, 30 cm from a camera: fine

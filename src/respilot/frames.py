@@ -99,6 +99,25 @@ def _check_hand_scale(points: NDArray[np.float64]) -> None:
     )
 
 
+def check_not_image_landmarks(keypoints: NDArray[np.float64], source: object = "keypoints") -> None:
+    """Refuse MediaPipe's image-normalised landmarks: x and y are fractions of the image and z is measured
+    from the wrist (so the wrist's z is exactly 0 in every frame); only its world landmarks are in metres."""
+    points = np.asarray(keypoints, dtype=np.float64)
+    if points.ndim < 2 or points.shape[-2:] != (N_KEYPOINTS, 3):
+        return  # the shape check says what is wrong
+    points = points.reshape(-1, N_KEYPOINTS, 3)
+    points = points[np.isfinite(points).all(axis=(1, 2))]
+    if not len(points):
+        return
+    wrist_z_zero = np.all(points[:, 0, 2] == 0.0)
+    in_image = np.all((points[..., :2] >= 0.0) & (points[..., :2] <= 1.0))
+    if wrist_z_zero and in_image and np.any(points[:, 0, :2] != 0.0):
+        raise InvalidInputError(
+            f"{source}: these keypoints look like MediaPipe's image-normalised landmarks (x, y fractions of the image, "
+            "the wrist's z exactly 0 in every frame); give its world landmarks (metres) instead"
+        )
+
+
 def palm_frame_rotation(keypoints_m: object, *, side: str = "right") -> NDArray[np.float64]:
     """Rotation (columns x, y, z) of the canonical palm frame in the keypoints' frame.
 
@@ -193,6 +212,7 @@ class HandFrame:
         side: str = "right",
     ) -> HandFrame:
         """A frame from 21 keypoints in any frame (a camera's, a glove's world), canonicalised here."""
+        check_not_image_landmarks(np.asarray(keypoints_m, dtype=np.float64), "HandFrame.from_keypoints")
         points = canonicalize_keypoints(keypoints_m, side=side)
         if points.shape != (N_KEYPOINTS, 3):
             raise InvalidInputError(f"keypoints must have shape ({N_KEYPOINTS}, 3), got {points.shape}")

@@ -23,7 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from respilot.errors import InvalidInputError
-from respilot.frames import N_KEYPOINTS, HandFrame, canonicalize_keypoints
+from respilot.frames import N_KEYPOINTS, HandFrame, canonicalize_keypoints, check_not_image_landmarks
 from respilot.glove import N_GLOVE_ANGLES
 from respilot.hands.human import HumanHand
 from respilot.hands.human_inverse import glove_angles_from_keypoints
@@ -165,22 +165,6 @@ def load_recording(path: str | Path) -> Recording:
     if keypoints is not None:
         check_not_image_landmarks(keypoints, path)
     return Recording(t_s, keypoints, angles)
-
-
-def check_not_image_landmarks(keypoints: NDArray[np.float64], source: object) -> None:
-    """Refuse MediaPipe's image-normalised landmarks: x and y are fractions of the image and z is measured
-    from the wrist (so the wrist's z is exactly 0 in every frame); only its world landmarks are in metres."""
-    finite = np.isfinite(keypoints).all(axis=(1, 2))
-    if not finite.any():
-        return
-    points = keypoints[finite]
-    wrist_z_zero = np.all(points[:, 0, 2] == 0.0)
-    in_image = np.all((points[..., :2] >= 0.0) & (points[..., :2] <= 1.0))
-    if wrist_z_zero and in_image and np.any(points[:, 0, :2] != 0.0):
-        raise InvalidInputError(
-            f"{source}: these keypoints look like MediaPipe's image-normalised landmarks (x, y fractions of the image, "
-            "the wrist's z exactly 0 in every frame); give its world landmarks (metres) instead"
-        )
 
 
 # PIP flexion below this is not a human finger's (its range starts at 0 deg; the few degrees of laxity some
