@@ -151,7 +151,7 @@ def test_presets_lists_every_shipped_preset(capsys) -> None:
     assert main(["presets"]) == 0
     lines = capsys.readouterr().out.splitlines()
     assert [line.split(":")[0] for line in lines] == list(preset_names())
-    for line in ("hkvm: method hkvm, hand allegro_right", "resgp_paper: method resgp, hand any", "joint: method joint, hand any"):
+    for line in ("hkvm: method hkvm, hand any", "resgp_paper: method resgp, hand any", "joint: method joint, hand any"):
         assert line in lines
 
 

@@ -338,7 +338,7 @@ def test_solve_from_is_stateless(allegro: RobotHand) -> None:
 # ------------------------------------------------------------------------------------------- settings
 def test_presets(tmp_path: Path, allegro: RobotHand) -> None:
     config = load_config("dexpilot")
-    assert config == msgspec.structs.replace(DexPilotConfig(), hand="allegro_right")
+    assert config == DexPilotConfig()
     assert (config.beta, config.gamma, config.wrist_weight, config.filter_alpha) == (1.6, 0.0025, 10.0, None)
     assert (config.project_on_m, config.project_off_m, config.eta1_m, config.eta2_m) == (0.03, 0.05, 1e-4, 0.03)
     assert (config.s1_weight, config.s2_weight, config.vectors) == (200.0, 400.0, DEXPILOT_VECTORS)

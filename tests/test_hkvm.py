@@ -359,7 +359,7 @@ def test_solve_from_is_stateless_and_restart_at_sets_the_warm_start(allegro: Rob
 # ----------------------------------------------------------------------------------- settings, factory
 def test_presets(tmp_path: Path) -> None:
     config = load_config("hkvm")
-    assert config == msgspec.structs.replace(HKVMConfig(), hand="allegro_right")  # the preset is the defaults
+    assert config == HKVMConfig()  # the preset is the defaults (and names no hand: any hand with its keypoints)
     assert (config.beta, config.gamma, config.solver, config.time_budget_ms) == (1.6, 0.0025, "newton", 100.0)
     assert config.vectors == DEXPILOT_VECTORS
     assert config.cold_start == ColdStart(seeds=("rest", "mid"), solvers=("newton", "slsqp"))
@@ -374,7 +374,7 @@ def test_presets(tmp_path: Path) -> None:
 
 def test_the_paper_preset_runs_slsqp_on_the_time_budget_alone(allegro: RobotHand) -> None:
     paper = load_config("hkvm_paper")
-    assert isinstance(paper, HKVMConfig) and paper.hand == "allegro_right"
+    assert isinstance(paper, HKVMConfig) and paper.hand is None
     assert (paper.solver, paper.time_budget_ms) == ("slsqp", 100.0)
     assert paper.slsqp == SlsqpOptions(ftol_rel=0.0, xtol_rel=0.0, max_evals=0)  # no stopping rule but the budget
     assert paper.cold_start == ColdStart(seeds=("rest",), solvers=("slsqp",))  # warm start at zero

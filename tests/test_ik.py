@@ -285,7 +285,7 @@ def test_solve_from_is_stateless_and_restart_at_sets_the_warm_start(allegro: Rob
 
 def test_presets(tmp_path: Path, allegro: RobotHand) -> None:
     config = load_config("ik")
-    assert config == msgspec.structs.replace(IKConfig(), hand="allegro_right")
+    assert config == IKConfig()
     assert convert_config(config_to_dict(config)) == config
     assert (config.regularization, config.regularize_toward, config.human_origin_m) == (1e-4, "previous", None)
     assert (config.time_budget_ms, config.separate_solves, config.newton) == (100.0, False, IKNewtonOptions())

@@ -41,6 +41,7 @@ from respilot.retarget.bases import build_base
 from respilot.retarget.joint import JointRetargeter
 from respilot.retarget.learned import LearnedRetargeter
 from respilot.retarget.residual import ResidualRetargeter
+from respilot.retarget.vector_matching.vectors import MissingVectorKeypointError
 
 __all__ = [
     "build_pipeline",
@@ -114,6 +115,27 @@ def build_retargeter(
         MissingInputError: a learned method (or Joint without ``recorded_angles_rad``) without a calibration.
     """
     name = method if isinstance(method, str) else method_of(method)
+    try:
+        return _build(method, name, hand, preset, calibration, recorded_angles_rad)
+    except MissingVectorKeypointError as error:
+        source = (
+            f"preset {str(preset)!r}"
+            if preset is not None
+            else (f"preset {name!r}" if isinstance(method, str) else "the settings")
+        )
+        if isinstance(method, str) and preset is None and name == "resgp" and calibration is not None:
+            source = "the calibration's settings"
+        raise MissingVectorKeypointError(error.kind, error.name, error.known, f"{source}: {error}") from None
+
+
+def _build(
+    method: str | AnyMethodConfig,
+    name: str,
+    hand: RobotHand,
+    preset: str | Path | None,
+    calibration: Calibration | str | Path | None,
+    recorded_angles_rad: NDArray[np.float64] | None,
+) -> Retargeter:
     loaded = None
     if name in CALIBRATED and not (name == "joint" and recorded_angles_rad is not None):
         loaded = _calibration(name, calibration, hand)

@@ -2,7 +2,8 @@
 
 A library is a versioned data file in ``calibration/data`` (``allegro_right_v2.yaml``: the 24 poses of
 the ResPilot method for the Allegro right hand, designed by ``tools/make_calibration_poses.py``, see
-``docs/calibration.md``). Each pose has a robot configuration at the boundary of the robot's workspace,
+``docs/calibration.md``) or a file of the same format for another hand (``respilot calibration-poses``,
+:mod:`respilot.calibration.design`). Each pose has a robot configuration at the boundary of the robot's workspace,
 the corresponding human configuration at the boundary of the human workspace, the fingers it labels
 ("active" fingers; a pose trains only their GPs) and an instruction for the operator.
 """
@@ -12,6 +13,8 @@ from __future__ import annotations
 import hashlib
 from dataclasses import dataclass
 from importlib import resources
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 import yaml
@@ -87,38 +90,65 @@ def pose_library_names() -> tuple[str, ...]:
     return tuple(sorted(p.name.removesuffix(".yaml") for p in folder.iterdir() if p.name.endswith(".yaml")))
 
 
-def load_pose_library(name: str = "allegro_right_v2", *, hand: RobotHand | None = None) -> PoseLibrary:
-    """A shipped pose library by id; with ``hand`` also checks it fits that hand's joints and limits."""
+def _read(name: str | Path) -> tuple[str, str]:
+    """The library text and what to call it: a shipped id, else a file path."""
     names = pose_library_names()
-    if name not in names:
-        raise UnknownNameError("pose library", name, names)
-    text = (resources.files(_PACKAGE).joinpath("data") / f"{name}.yaml").read_text()
-    raw = yaml.safe_load(text)
-    poses = []
-    for entry in raw["poses"]:
-        poses.append(
-            CalibrationPose(
-                id=str(entry["id"]),
-                group=str(entry["group"]),
-                active_fingers=tuple(entry["active"]),
-                instruction=str(entry["instruction"]),
-                robot_q_rad=np.deg2rad(np.asarray(entry["robot_q_deg"], dtype=np.float64)),
-                human_angles_rad=np.deg2rad(np.asarray(entry["human_deg"], dtype=np.float64)),
+    path = Path(name)
+    if str(name) in names:
+        return (resources.files(_PACKAGE).joinpath("data") / f"{name}.yaml").read_text(), f"{name!r}"
+    if path.suffix in (".yaml", ".yml") or path.is_file():
+        try:
+            return path.read_text(), str(path)
+        except FileNotFoundError:
+            raise HandDescriptionError(f"pose library file {path} does not exist") from None
+        except (OSError, UnicodeDecodeError) as error:
+            raise HandDescriptionError(f"pose library file {path} cannot be read: {error}") from None
+    raise UnknownNameError("pose library", str(name), (*names, "or a .yaml file"))
+
+
+def _parse(text: str, source: str) -> PoseLibrary:
+    try:
+        raw: Any = yaml.safe_load(text)
+        poses = []
+        for entry in raw["poses"]:
+            poses.append(
+                CalibrationPose(
+                    id=str(entry["id"]),
+                    group=str(entry["group"]),
+                    active_fingers=tuple(entry["active"]),
+                    instruction=str(entry["instruction"]),
+                    robot_q_rad=np.deg2rad(np.asarray(entry["robot_q_deg"], dtype=np.float64)),
+                    human_angles_rad=np.deg2rad(np.asarray(entry["human_deg"], dtype=np.float64)),
+                )
             )
+        return PoseLibrary(
+            id=str(raw["id"]),
+            hand=str(raw["hand"]),
+            poses=tuple(poses),
+            digest=hashlib.sha256(text.encode()).hexdigest(),
+            human_hand_length_m=float(raw["human_hand_m"]["length"]),
+            human_hand_breadth_m=float(raw["human_hand_m"]["breadth"]),
         )
-    library = PoseLibrary(
-        id=str(raw["id"]),
-        hand=str(raw["hand"]),
-        poses=tuple(poses),
-        digest=hashlib.sha256(text.encode()).hexdigest(),
-        human_hand_length_m=float(raw["human_hand_m"]["length"]),
-        human_hand_breadth_m=float(raw["human_hand_m"]["breadth"]),
-    )
+    except yaml.YAMLError as error:
+        raise HandDescriptionError(f"pose library {source} is not valid YAML: {error}") from None
+    except (KeyError, TypeError, ValueError) as error:
+        raise HandDescriptionError(
+            f"pose library {source} is not a pose library file ({type(error).__name__}: {error}); "
+            "write one with respilot calibration-poses"
+        ) from None
+
+
+def load_pose_library(name: str | Path = "allegro_right_v2", *, hand: RobotHand | None = None) -> PoseLibrary:
+    """A pose library by shipped id or from a library file (``respilot calibration-poses --out FILE``); with
+    ``hand`` also checks it fits that hand's joints and limits."""
+    text, source = _read(name)
+    library = _parse(text, source)
+    poses = library.poses
     if len({p.id for p in poses}) != len(poses):
-        raise HandDescriptionError(f"pose library {name!r} has duplicate pose ids")
+        raise HandDescriptionError(f"pose library {source} has duplicate pose ids")
     for pose in poses:
         if pose.human_angles_rad.shape != (N_GLOVE_ANGLES,):
-            raise HandDescriptionError(f"pose {pose.id} of {name!r} has {pose.human_angles_rad.shape} human angles, not (20,)")
+            raise HandDescriptionError(f"pose {pose.id} of {source} has {pose.human_angles_rad.shape} human angles, not (20,)")
     if hand is not None:
         library.check_hand(hand)
         for pose in poses:

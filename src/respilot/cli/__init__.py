@@ -3,7 +3,8 @@
     respilot bench [--json PATH] [--frames N] [--seed S] [--only NAME ...]
     respilot retarget IN.npz --out OUT.npz [--method hkvm] [--preset NAME|FILE] [--calibration FILE]
     respilot calibrate (--synthetic | --recording REC.npz) --out CALIBRATION.json [--preset resgp]
-    respilot calibration-sheet --out docs/calibration_poses.png
+    respilot calibration-sheet [--out calibration_poses.png]
+    respilot calibration-poses --out LIB.yaml [--urdf PATH --hand-yaml PATH]
     respilot teleop --recording SESSION.npz [--calibration FILE] --out COMMANDS.npz [--toggle 1.5:index ...]
     respilot evaluate workspace [--operators 5] [--out DIR] [--quick]
     respilot evaluate qualitative [--out PNG]
@@ -21,7 +22,7 @@ import sys
 from collections.abc import Sequence
 
 from respilot import __version__
-from respilot.cli import bench, calibrate, demo, evaluate, retarget, teleop
+from respilot.cli import bench, calibrate, demo, evaluate, poses, retarget, teleop
 from respilot.errors import RespilotError
 
 __all__ = ["build_parser", "main"]
@@ -51,7 +52,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="respilot", description="Retarget a human hand to a robot hand (ResPilot).")
     parser.add_argument("--version", action="version", version=f"respilot {__version__}")
     commands = parser.add_subparsers(dest="command", required=True)
-    for module in (bench, retarget, calibrate, teleop, evaluate, demo):
+    for module in (bench, retarget, calibrate, poses, teleop, evaluate, demo):
         module.register(commands)
     commands.add_parser("hands", help="list the built-in robot hands").set_defaults(run=_run_hands)
     commands.add_parser("presets", help="list the shipped presets (--preset NAME)").set_defaults(run=_run_presets)

@@ -32,6 +32,7 @@ def run(args: argparse.Namespace) -> int:
     from respilot.calibration.fit import calibrate
     from respilot.calibration.operator import SyntheticOperator
     from respilot.calibration.poses import load_pose_library
+    from respilot.retarget.vector_matching.vectors import MissingVectorKeypointError
 
     hand = load_hand(args)
     library = load_pose_library(args.library, hand=hand)
@@ -62,7 +63,10 @@ def run(args: argparse.Namespace) -> int:
         who = {"name": args.operator_name or Path(args.recording).stem, "synthetic": False, "recording": str(args.recording)}
         say(f"recorded calibration {args.recording}: {len(samples)} poses")
     say(f"fitting one GP per finger ({settings.gp.fitter}) ...")
-    calibration = calibrate(samples, hand, library, operator=who, settings=settings, progress=lambda t: say("  " + t))
+    try:
+        calibration = calibrate(samples, hand, library, operator=who, settings=settings, progress=lambda t: say("  " + t))
+    except MissingVectorKeypointError as error:
+        raise MissingVectorKeypointError(error.kind, error.name, error.known, f"preset {str(args.preset)!r}: {error}") from None
     save_calibration(calibration, args.out)
     for warning in calibration.warnings:
         print(f"warning: {warning}", file=sys.stderr)

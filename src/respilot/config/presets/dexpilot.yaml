@@ -1,7 +1,6 @@
 # DexPilot baseline (Handa et al. 2019): HKVM's vectors with pinch projection and collision avoidance.
 #   cost = 1/2 sum_i s_i ||r_i(q) - f_i rhat_i||^2 + gamma ||q||^2
 method: dexpilot
-hand: allegro_right
 beta: 1.6               # f = beta d for unprojected vectors (HKVM's scale)
 gamma: 0.0025           # weight of ||q||^2 (HKVM's value; the vector term here carries 1/2, HKVM's does not)
 vectors:                # (origin, target); roles from the names: finger->thumb = S1, finger->finger = S2, rest "wrist"

@@ -1,7 +1,6 @@
 # HKVM base retargeter (ResPilot paper eq. 1) with the paper's cost and respilot's fast solver.
 #   sum_i ||r_i(q) - beta h_i||^2 + gamma ||q||^2   (preset hkvm_paper: the paper's solver settings as written)
 method: hkvm
-hand: allegro_right
 beta: 1.6               # human -> robot vector scale
 gamma: 0.0025           # weight of ||q||^2 (biases toward the open hand)
 vectors:                # (origin, target) robot keypoints; the vector is target - origin

@@ -3,7 +3,6 @@
 # gives no tolerance, so none stops the solver before the budget. About 10 frames per second; compare
 # preset hkvm (the same cost, solved in about 0.2 ms): respilot bench --only hkvm hkvm_paper
 method: hkvm
-hand: allegro_right
 beta: 1.6
 gamma: 0.0025
 solver: slsqp

@@ -1,7 +1,6 @@
 # IK baseline (ResPilot paper Appendix B): each robot fingertip placed at the human's fingertip
 # position in the palm frame (orientation ignored), one IK problem per finger, no scaling.
 method: ik
-hand: allegro_right
 regularization: 1.0e-4      # lambda [m^2/rad^2] of ||q_f - q_ref||^2: a 0.1 rad move costs as much as 1 mm of tip error;
                             # makes the 4-joint / 3-coordinate finger problems well posed
 regularize_toward: previous # previous (q_ref = last output: a proximal term, no bias at a held pose) or zero

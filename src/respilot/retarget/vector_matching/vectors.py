@@ -13,7 +13,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from respilot.config.vector_matching import DEXPILOT_VECTORS
-from respilot.errors import ConfigError
+from respilot.errors import ConfigError, UnknownNameError
 from respilot.frames import keypoint_index
 from respilot.hands.robot import RobotHand
 
@@ -34,6 +34,7 @@ class KeypointVectors:
         for origin, target in self.pairs:
             if origin == target:
                 raise ConfigError(f"keypoint vector {origin} -> {target} has the same origin and target")
+        _check_keypoints(hand, self.pairs)
         self.incidence = np.zeros((len(self.pairs), len(hand.keypoint_names)))
         human_origin, human_target = [], []
         for v, (origin, target) in enumerate(self.pairs):
@@ -55,3 +56,26 @@ class KeypointVectors:
     def robot(self, positions_m: NDArray[np.float64]) -> NDArray[np.float64]:
         """(V, 3) robot vectors [m] from (K, 3) keypoint positions."""
         return self.incidence @ positions_m
+
+
+class MissingVectorKeypointError(UnknownNameError, ConfigError):
+    """Settings whose keypoint vectors name a keypoint the hand does not have (a preset written for another hand)."""
+
+    def __init__(self, kind: str, name: str, known: Sequence[str], message: str | None = None) -> None:
+        super().__init__(kind, name, known)
+        if message is not None:
+            self.args = (message,)
+
+
+def _check_keypoints(hand: RobotHand, pairs: tuple[tuple[str, str], ...]) -> None:
+    """Raise naming the keypoint the hand lacks (the factory adds which preset the vectors came from)."""
+    known = hand.keypoint_names
+    for name in (name for pair in pairs for name in pair):
+        if name not in known:
+            raise MissingVectorKeypointError(
+                "keypoint",
+                name,
+                known,
+                f"the keypoint vectors use robot keypoint {name!r}, which hand {hand.name!r} lacks (unknown keypoint {name!r}; "
+                f"its keypoints: {', '.join(known)}); give settings whose vectors name only these",
+            )
