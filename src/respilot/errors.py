@@ -53,3 +53,11 @@ class MissingInputError(InvalidInputError):
 
 class CalibrationError(RespilotError, ValueError):
     """A calibration file or recording that cannot be used: another robot, a newer schema, corrupt data."""
+
+
+class SimulationError(RespilotError, RuntimeError):
+    """A simulation that cannot go on: a model that does not compile, an unknown scene, physics gone unstable."""
+
+
+class RunStopped(RespilotError, RuntimeError):
+    """Raised by a command sink or frame source to end a control loop early (what was recorded is kept)."""

@@ -9,8 +9,10 @@ never waits for a solve: on the wall clock (``realtime=True``) the worker runs o
 simulated clock (``realtime=False``, replays and tests) it runs inline and the run is deterministic.
 
 Errors never end the loop: an exception from the source, the toggles or the sink is counted and kept
-(with its type and the control time) and the loop goes on; the pipeline's own errors come back as held
-results. How late each tick fired (wall clock) is recorded in :attr:`RunStats.tick_late`.
+(with its type and the control time) and the loop goes on, unless the sink raises
+:class:`~respilot.errors.RunStopped` (it cannot go on: a simulation gone unstable), which ends the run;
+the pipeline's own errors come back as held results. How late each tick fired (wall clock) is recorded in
+:attr:`RunStats.tick_late`.
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ from typing import Protocol
 
 import numpy as np
 
+from respilot.errors import RunStopped
 from respilot.frames import HandFrame
 from respilot.io.toggles import ToggleEvent, ToggleSource
 from respilot.pipeline.controller import Controller
@@ -69,6 +72,7 @@ class RunStats:
         results: the pipeline results (when kept).
         errors: the first :data:`MAX_KEPT_ERRORS` error messages; ``error_count`` counts them all.
         late_ticks: ticks that fired more than one control period late.
+        stopped: why the run ended early (a sink raised :class:`~respilot.errors.RunStopped`), or "".
     """
 
     ticks: int = 0
@@ -80,6 +84,7 @@ class RunStats:
     errors: list[str] = field(default_factory=list)
     error_count: int = 0
     late_ticks: int = 0
+    stopped: str = ""
 
     def error(self, where: str, now_s: float, error: Exception) -> None:
         self.error_count += 1
@@ -185,6 +190,11 @@ class LoopRunner:
                             stats.error("on_result", now, error)
                 try:
                     self.sink.write(self.controller.tick(now))
+                except RunStopped as error:  # the sink cannot go on (a simulation gone unstable): end the run
+                    stats.error("sink", now, error)
+                    stats.stopped = f"t={now:.3f} s: {error}"
+                    stats.ticks += 1
+                    break
                 except Exception as error:
                     stats.error("sink", now, error)
                 stats.ticks += 1
