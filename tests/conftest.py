@@ -5,6 +5,8 @@ import os
 # One BLAS thread before numpy loads, as respilot itself arranges for its users (see respilot/__init__.py).
 for _variable in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_variable, "1")
+if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+    os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering, before anything imports mujoco
 
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402

@@ -1,4 +1,8 @@
-"""The calibration contact sheet: a PNG of every pose, robot beside human, active fingers in green."""
+"""The calibration contact sheet: a PNG of every pose, robot beside human, active fingers in green.
+
+The robot is drawn as stick figures (``style="sticks"``, and wherever MuJoCo cannot render offscreen) or
+as shaded 3D renders of the simulated hand (``style="render"``, the default where it can).
+"""
 
 from __future__ import annotations
 
@@ -22,16 +26,33 @@ PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 def sheet(tmp_path_factory: pytest.TempPathFactory) -> Path:
     pytest.importorskip("matplotlib")
     path = tmp_path_factory.mktemp("sheet") / "calibration_poses.png"
-    assert render_contact_sheet(path) == path
+    assert render_contact_sheet(path, style="sticks") == path
     return path
+
+
+def read_pixels(path: Path) -> np.ndarray:
+    import matplotlib.image
+
+    image = np.asarray(matplotlib.image.imread(path), dtype=np.float64)  # (H, W, 3 or 4) in [0, 1]
+    return image[..., :3]
 
 
 @pytest.fixture(scope="module")
 def pixels(sheet: Path) -> np.ndarray:
-    import matplotlib.image
+    return read_pixels(sheet)
 
-    image = np.asarray(matplotlib.image.imread(sheet), dtype=np.float64)  # (H, W, 3 or 4) in [0, 1]
-    return image[..., :3]
+
+@pytest.fixture(scope="module")
+def rendered_sheet(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    pytest.importorskip("matplotlib")
+    pytest.importorskip("mujoco")
+    from respilot.sim.render import rendering_available, rendering_unavailable_reason
+
+    if not rendering_available():
+        pytest.skip(f"no offscreen rendering here: {rendering_unavailable_reason()}")
+    path = tmp_path_factory.mktemp("rendered") / "calibration_poses.png"
+    assert render_contact_sheet(path, style="render") == path
+    return path
 
 
 def png_size(path: Path) -> tuple[int, int]:
@@ -87,9 +108,71 @@ def test_the_command_renders_the_same_sheet(sheet: Path, tmp_path: Path, capsys)
     from respilot.cli import main
 
     out = tmp_path / "docs" / "poses.png"  # parent folders are created
-    assert main(["calibration-sheet", "--out", str(out)]) == 0
+    assert main(["calibration-sheet", "--out", str(out), "--style", "sticks"]) == 0
     assert capsys.readouterr().out.strip() == f"wrote {out}"
     assert out.read_bytes() == sheet.read_bytes()  # rendering is deterministic
+
+
+def robot_half(k: int) -> tuple[slice, slice]:
+    rows, columns = cell(k)
+    return rows, slice(columns.start, columns.start + round(CELL_SIZE_IN * DPI) // 2)
+
+
+def test_the_rendered_sheet_shows_the_simulated_hand(rendered_sheet: Path, sheet: Path) -> None:
+    assert png_size(rendered_sheet) == png_size(sheet) == (2400, 3690)
+    assert [p.name for p in rendered_sheet.parent.iterdir()] == [rendered_sheet.name]  # written atomically
+    pixels, sticks = read_pixels(rendered_sheet), read_pixels(sheet)
+    red, green, blue = pixels[..., 0], pixels[..., 1], pixels[..., 2]
+    green_pixels = (green > 0.5) & (red < 0.3) & (blue < 0.4)
+    # shaded light grey: neutral, between the dark palm and the white page
+    brightness = pixels.mean(axis=-1)
+    grey_pixels = (pixels.max(axis=-1) - pixels.min(axis=-1) < 0.04) & (brightness > 0.45) & (brightness < 0.95)
+    library = load_pose_library()
+    robots = []
+    for k, pose in enumerate(library.poses):
+        rows, robot = robot_half(k)
+        picture = pixels[rows, robot]
+        robots.append(picture)
+        assert len(np.unique(picture.reshape(-1, 3).round(3), axis=0)) > 200, pose.id  # shaded, not flat colours
+        assert green_pixels[rows, robot].sum() > 500, pose.id  # the active fingers, green
+        grey = grey_pixels[rows, robot].sum()
+        if len(pose.active_fingers) == 4:  # only the palm's edges and lit faces
+            assert grey < 3500, (pose.id, grey)
+        else:  # the relaxed fingers, light grey
+            assert grey > 4000, (pose.id, grey)
+        # the human beside it is the stick figure, its active fingers green too
+        rows, columns = cell(k)
+        assert green_pixels[rows, robot.stop : columns.stop].sum() > 500, pose.id
+        assert np.abs(picture - sticks[rows, robot]).mean() > 0.01, pose.id  # the robot is not the stick figure
+    # the robot's pixels change with its configuration: a fist is not a flat hand
+    index = {pose.id: k for k, pose in enumerate(library.poses)}
+    assert np.abs(robots[index["fist"]] - robots[index["flat"]]).max(axis=-1).mean() > 0.05
+    assert np.abs(robots[index["pinch_index_near"]] - robots[index["pinch_index_far"]]).max(axis=-1).mean() > 0.01
+
+
+def test_the_command_renders_by_default_where_it_can(rendered_sheet: Path, tmp_path: Path, capsys) -> None:
+    from respilot.cli import main
+
+    for argv in ([], ["--style", "render"], ["--style", "auto"]):
+        out = tmp_path / f"poses{len(argv)}.png"
+        assert main(["calibration-sheet", "--out", str(out), *argv]) == 0
+        assert out.read_bytes() == rendered_sheet.read_bytes(), argv  # deterministic
+    capsys.readouterr()
+
+
+def test_without_a_renderer_the_sheet_falls_back_to_stick_figures(
+    sheet: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    render = pytest.importorskip("respilot.sim.render")
+    monkeypatch.setattr(render, "rendering_available", lambda: False)
+    out = tmp_path / "poses.png"
+    assert render_contact_sheet(out) == out  # style="auto"
+    assert out.read_bytes() == sheet.read_bytes()
+    with pytest.raises(ConfigError, match="style 'render' needs MuJoCo"):
+        render_contact_sheet(tmp_path / "rendered.png", style="render")
+    with pytest.raises(ConfigError, match="unknown drawing style 'shaded'"):
+        render_contact_sheet(tmp_path / "rendered.png", style="shaded")
+    assert [p.name for p in tmp_path.iterdir()] == ["poses.png"]
 
 
 def test_a_library_for_another_hand_is_refused(tmp_path: Path) -> None:

@@ -210,9 +210,46 @@ def test_qualitative_figure(tmp_path: Path) -> None:
     near = profile.operator.hand.keypoints(qualitative_poses(profile)[0][1])
     assert np.linalg.norm(near[4] - near[8]) < 0.015  # it is a pinch
     path = render_qualitative(tmp_path / "q.png", profile=profile, methods=("hkvm", "resgp"))
-    assert png_size(path) == qualitative_png_px(2)
+    assert png_size(path) == qualitative_png_px(2)  # rendered where MuJoCo can, else stick figures
     pixels = imread(path)
     assert pixels.shape[:2] == qualitative_png_px(2)[::-1] and pixels[..., :3].std() > 0.05
+
+
+def test_qualitative_figure_renders_the_simulated_hand_or_falls_back_to_sticks(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    pytest.importorskip("matplotlib")
+    render = pytest.importorskip("respilot.sim.render")
+    if not render.rendering_available():
+        pytest.skip(f"no offscreen rendering here: {render.rendering_unavailable_reason()}")
+    from matplotlib.image import imread
+
+    from respilot.evaluation.qualitative import render_qualitative
+
+    hand = RobotHand.load("allegro_right")
+    profile = paper_operators()[2]
+    retargeters = {"hkvm": factory.build_retargeter("hkvm", hand)}  # needs no calibration
+    rendered = render_qualitative(tmp_path / "r.png", profile=profile, hand=hand, retargeters=retargeters)
+    sticks = render_qualitative(tmp_path / "s.png", profile=profile, hand=hand, retargeters=retargeters, style="sticks")
+    assert png_size(rendered) == png_size(sticks) == qualitative_png_px(1)
+    shaded, drawn = imread(rendered)[..., :3], imread(sticks)[..., :3]
+    cell_px, header_px = 1.9 * 110, 0.6 * 110
+
+    def robot(image: np.ndarray, row: int) -> np.ndarray:  # the HKVM column's cell of a pose
+        top = round(header_px + cell_px * row + 0.2 * cell_px)
+        return image[top : round(header_px + cell_px * (row + 1)), round(cell_px) : round(2 * cell_px)]
+
+    for row in range(4):
+        cell = robot(shaded, row)
+        assert len(np.unique(cell.reshape(-1, 3).round(3), axis=0)) > 100  # shaded, not flat colours
+        assert np.abs(cell - robot(drawn, row)).mean() > 0.01  # not the stick figure
+    assert np.abs(robot(shaded, 0) - robot(shaded, 3)).max(axis=-1).mean() > 0.03  # a pinch is not a fist
+    # the operator's column is the same skeleton in both
+    assert np.abs(shaded[:, : round(cell_px)] - drawn[:, : round(cell_px)]).mean() < 0.01
+
+    monkeypatch.setattr(render, "rendering_available", lambda: False)
+    fallback = render_qualitative(tmp_path / "f.png", profile=profile, hand=hand, retargeters=retargeters)
+    assert fallback.read_bytes() == sticks.read_bytes()
 
 
 def test_demo_writes_a_report(tmp_path: Path, capsys) -> None:
@@ -222,9 +259,12 @@ def test_demo_writes_a_report(tmp_path: Path, capsys) -> None:
     assert main(["demo", "--out", str(out), "--methods", "hkvm", "resgp", "--frames", "120"]) == 0
     from respilot.bench.runner import BENCHMARKS
     from respilot.calibration.file import load_calibration
+    from respilot.cli.demo import DEMO_TASK
 
     assert sorted(p.name for p in out.iterdir()) == sorted(
         [
+            f"task_{DEMO_TASK}.mp4",
+            f"task_{DEMO_TASK}.png",
             "README.md",
             "bench.json",
             "bench_pipeline.png",
@@ -245,6 +285,8 @@ def test_demo_writes_a_report(tmp_path: Path, capsys) -> None:
     assert f"{evaluation['results']['resgp']['fingertip_cm3']:.1f}" in report
     bench = json.loads((out / "bench.json").read_text())
     assert list(bench["results"]) == list(BENCHMARKS) and bench["trajectory"]["n_frames"] == 120
+    assert bench["results"]["sim"]["realtime_factor"] > 0 and bench["results"]["sim"]["contact_share"] > 0.5
+    assert "## A simulated task" in report and "![" in report and f"task_{DEMO_TASK}.png" in report
     calibration = load_calibration(out / "calibration.json")
     assert calibration.settings == load_config("resgp") and calibration.operator == {"name": evaluation["operator"]}
     assert calibration.warnings  # this operator matched some poses alike (docs/calibration.md) ...

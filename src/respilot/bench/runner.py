@@ -24,6 +24,7 @@ from respilot.bench.context import BenchContext
 from respilot.bench.loop import LOOP_BENCHMARKS
 from respilot.bench.pipeline_cases import PIPELINE_BENCHMARKS
 from respilot.bench.retargeting import RETARGETING_BENCHMARKS
+from respilot.bench.sim import SIM_BENCHMARKS
 from respilot.bench.trajectory import benchmark_trajectory
 from respilot.frames import HandFrame
 from respilot.hands.human import HumanHand
@@ -36,6 +37,7 @@ BENCHMARKS: dict[str, Callable[[BenchContext], dict[str, Any]]] = {
     **RETARGETING_BENCHMARKS,
     **PIPELINE_BENCHMARKS,
     **LOOP_BENCHMARKS,
+    **SIM_BENCHMARKS,
 }
 """Benchmark name -> function. Names are the keys of the JSON ``results``."""
 

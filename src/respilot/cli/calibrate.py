@@ -126,7 +126,7 @@ def run_sheet(args: argparse.Namespace) -> int:
     from respilot.calibration.sheet import render_contact_sheet
 
     hand = load_hand(args)
-    path = render_contact_sheet(args.out, library=load_pose_library(args.library, hand=hand), hand=hand)
+    path = render_contact_sheet(args.out, library=load_pose_library(args.library, hand=hand), hand=hand, style=args.style)
     print(f"wrote {path}")
     return 0
 
@@ -169,5 +169,12 @@ def register(commands: argparse._SubParsersAction) -> None:  # type: ignore[type
         help="PNG to write (default: calibration_poses.png in this folder)",
     )
     sheet.add_argument("--library", default="allegro_right_v2", help="calibration pose library")
+    sheet.add_argument(
+        "--style",
+        choices=("auto", "render", "sticks"),
+        default="auto",
+        help="the robot as shaded 3D renders of the simulated hand (render; needs MuJoCo offscreen rendering, "
+        "MUJOCO_GL=egl headless) or stick figures (sticks); auto (default): render where possible",
+    )
     add_hand_options(sheet)
     sheet.set_defaults(run=run_sheet)

@@ -15,7 +15,7 @@ from respilot.io.atomic import write_text_atomic
 
 def run(args: argparse.Namespace) -> int:
     from respilot.bench.plot import plot_pipeline_timing
-    from respilot.bench.runner import format_report, run_benchmarks, write_report
+    from respilot.bench.runner import BENCHMARKS, format_report, run_benchmarks, write_report
     from respilot.calibration.file import save_calibration
     from respilot.calibration.poses import load_pose_library
     from respilot.evaluation.operators import paper_operators
@@ -37,7 +37,9 @@ def run(args: argparse.Namespace) -> int:
     say("[demo] qualitative figure")
     render_qualitative(out / "qualitative.png", profile=profile, hand=hand, retargeters=kept["retargeters"])
     say("[demo] timing benchmark")
-    report = run_benchmarks(n_frames=args.frames, hand=hand, progress=lambda name: say(f"[demo]   {name}"))
+    simulated = hand.name == "allegro_right" and _simulation_available()
+    names = None if simulated else [name for name in BENCHMARKS if name != "sim"]
+    report = run_benchmarks(names=names, n_frames=args.frames, hand=hand, progress=lambda name: say(f"[demo]   {name}"))
     write_report(report, out / "bench.json")
     plot_pipeline_timing(report, out / "bench_pipeline.png")
     fit_s = sum(m.fit_seconds for m in calibration.residual.models.values())
@@ -66,11 +68,55 @@ def run(args: argparse.Namespace) -> int:
         "",
         "![pipeline timing](bench_pipeline.png)",
         "",
+        *(_task_section(hand, out) if simulated else ["(No simulated task: it needs the Allegro hand and respilot[sim].)", ""]),
         f"Generated in {time.perf_counter() - start:.0f} s by `respilot demo`.",
     ]
     write_text_atomic(out / "README.md", "\n".join(text) + "\n")
     print(f"demo report: {out / 'README.md'} ({time.perf_counter() - start:.0f} s)")
     return 0
+
+
+DEMO_TASK = "rot_v"
+"""The task the demo plays in simulation (``respilot evaluate tasks`` plays all six)."""
+
+
+def _simulation_available() -> bool:
+    try:
+        import mujoco  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def _task_section(hand: Any, out: Path) -> list[str]:
+    """One task played by its scripted operator through Res-GP in the simulated hand: video, strip, score."""
+    from respilot.sim.render import VideoRecorder, rendering_available
+    from respilot.sim.run import run_task, task_calibration, task_pipeline
+    from respilot.sim.tasks import get_task
+
+    task = get_task(DEMO_TASK)
+    say(f"[demo] simulated task: {task.title} through Res-GP")
+    observers = []
+    if rendering_available():
+        observers = [
+            VideoRecorder(out / f"task_{task.name}.mp4", fps=30, view="task"),
+            VideoRecorder(out / f"task_{task.name}.png", view="task"),
+        ]
+    run = run_task(task, task_pipeline("resgp", hand, task_calibration(hand)), method="resgp", observers=observers)
+    for observer in observers:
+        observer.close()
+    time_text = "" if run.score.time_s is None else f", done at {run.score.time_s:.1f} s"
+    lines = [
+        f"## A simulated task: {task.title}",
+        "",
+        f"The task's scripted operator through Res-GP with its constraints, the 300 Hz filter and PD torque control in "
+        f"MuJoCo: score {run.score.score:g}{time_text} ({run.score.reason}); {run.realtime_factor:.1f}x real time. "
+        "`respilot evaluate tasks` plays all six tasks with every method.",
+        "",
+    ]
+    if observers:
+        lines += [f"![{task.title}](task_{task.name}.png)", "", f"Video: [task_{task.name}.mp4](task_{task.name}.mp4)", ""]
+    return lines
 
 
 def register(commands: argparse._SubParsersAction) -> None:  # type: ignore[type-arg,unused-ignore]

@@ -1,4 +1,5 @@
-"""``respilot evaluate workspace`` (Tables 1 and 2) and ``respilot evaluate qualitative`` (the comparison figure)."""
+"""``respilot evaluate workspace`` (Tables 1 and 2), ``evaluate qualitative`` (the comparison figure) and ``evaluate tasks``
+(the six end-to-end tasks in simulation)."""
 
 from __future__ import annotations
 
@@ -106,8 +107,19 @@ def run_qualitative(args: argparse.Namespace) -> int:
 
     hand = load_hand(args)
     methods = tuple(args.methods) if args.methods else tuple(METHODS)
-    path = render_qualitative(args.out, hand=hand, methods=methods, nn_epochs=QUICK_EPOCHS if args.quick else None)
+    path = render_qualitative(
+        args.out, hand=hand, methods=methods, nn_epochs=QUICK_EPOCHS if args.quick else None, style=args.style
+    )
     print(f"wrote {path}")
+    return 0
+
+
+def run_tasks(args: argparse.Namespace) -> int:
+    from respilot.evaluation.tasks import evaluate_tasks
+
+    video = "" if args.video == "none" else args.video
+    evaluate_tasks(args.out, tasks=args.tasks, methods=tuple(args.methods), video=video, jobs=args.jobs, progress=say)
+    print(f"wrote {args.out / 'tasks.md'}, {args.out / 'tasks.json'}, {args.out / 'tasks.png'}")
     return 0
 
 
@@ -157,5 +169,32 @@ def register(commands: argparse._SubParsersAction) -> None:  # type: ignore[type
     )
     qualitative.add_argument("--methods", nargs="+", choices=tuple(METHODS), help="a subset of the eight (default: all)")
     qualitative.add_argument("--quick", action="store_true", help="train the neural baselines for 1,000 instead of 5,000 epochs")
+    qualitative.add_argument(
+        "--style",
+        choices=("auto", "render", "sticks"),
+        default="auto",
+        help="the robots as shaded 3D renders (render; needs MuJoCo offscreen rendering) or stick figures (sticks); "
+        "auto (default): render where possible",
+    )
     add_hand_options(qualitative)
     qualitative.set_defaults(run=run_qualitative)
+    from respilot.evaluation.tasks import TASK_METHODS
+
+    task_names = ("rot_h", "rot_v", "p_to_q", "wrench", "card", "pivot")
+    tasks = evaluations.add_parser(
+        "tasks",
+        help="the six end-to-end tasks in simulation (MuJoCo): every task script through each method, scored",
+        description="Plays each task's scripted operator through Res-GP with and without its constraints and, "
+        "unchanged, through HKVM, DexPilot and Joint, in the simulated hand; writes tasks.md, tasks.json, tasks.png, "
+        "a video (or PNG strip) per task and method, and the run records. Needs respilot[sim].",
+    )
+    tasks.add_argument("--out", type=Path, default=Path("build/tasks"), help="output folder (default build/tasks)")
+    tasks.add_argument(
+        "--methods", nargs="+", choices=TASK_METHODS, default=list(TASK_METHODS), help="a subset (default: all five)"
+    )
+    tasks.add_argument("--tasks", nargs="+", choices=task_names, help="a subset of the six tasks (default: all)")
+    tasks.add_argument(
+        "--video", choices=("mp4", "png", "none"), default="mp4", help="per run: an MP4 (default), a PNG strip, or nothing"
+    )
+    tasks.add_argument("--jobs", type=int, default=None, help="runs at once, one process each (default: the CPUs available)")
+    tasks.set_defaults(run=run_tasks)

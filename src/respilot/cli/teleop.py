@@ -62,25 +62,53 @@ def _check_distance(hand: Any, distance_m: float) -> None:
             )
 
 
+def _live_toggles(args: argparse.Namespace, scripted: Any) -> list[Any]:
+    """The toggle sources: scripted ones, a pedal, keys."""
+    from respilot.io.toggles import EvdevToggles, TerminalToggles
+
+    toggles: list[Any] = list(scripted)
+    if args.pedal:
+        toggles.append(EvdevToggles(args.pedal, grab=True))
+    if args.keys:
+        toggles.append(TerminalToggles())
+        print("keys 1 / 2 / 3 toggle the index / middle / ring constraint", file=sys.stderr)
+    return toggles
+
+
 def run(args: argparse.Namespace) -> int:
     from respilot.calibration.file import load_calibration
     from respilot.factory import build_pipeline, build_retargeter, human_hand_of, pipeline_recipe, resolve_config
     from respilot.io.recording import check_side, check_timeline, load_recording
-    from respilot.io.toggles import EvdevToggles, TerminalToggles
     from respilot.pipeline import Controller, ControllerConfig, LoopRunner, ProcessWorker, RecordedFrames, RecordingSink
 
     hand = load_hand(args)
-    method = args.method or ("resgp" if args.calibration else "hkvm")
+    # a task's scripted operator comes with its calibration: Res-GP by default there too
+    method = args.method or ("resgp" if args.calibration or (args.sim and args.recording is None) else "hkvm")
     check_calibration_use(method, args.calibration)
+    if args.viewer:
+        if not args.sim:
+            raise ConfigError("--viewer shows the simulated hand: it needs --sim TASK")
+        args.realtime = True
     if args.keys and not args.realtime:
         raise ConfigError("--keys needs --realtime: without it the recording replays faster than anyone can type")
     if not (np.isfinite(args.distance) and args.distance > 0):
         raise ConfigError(f"--distance must be a positive distance in metres, got {args.distance}")
     _check_distance(hand, args.distance)
-    source = load_recording(args.recording)
-    check_timeline(source, args.recording)
-    check_side(source, args.side, args.recording)
+    if args.recording is None and not args.sim:
+        raise ConfigError("teleop needs --recording (or --sim TASK, which plays the task's scripted operator without one)")
+    if args.video is not None and not args.sim:
+        raise ConfigError("--video records the simulated hand: it needs --sim TASK")
+    if args.sim:
+        from respilot.sim.tasks import get_task
+
+        get_task(args.sim)  # an unknown task is named before anything is built
     calibration = load_calibration(args.calibration, hand=hand) if args.calibration else None
+    scripted = args.sim and args.recording is None
+    if scripted and calibration is None and method in ("resgp", "joint", "gp", "nn", "resnn"):
+        from respilot.sim.run import task_calibration
+
+        print("calibrating the task scripts' synthetic operator (a few seconds) ...", file=sys.stderr, flush=True)
+        calibration = task_calibration(hand)
     in_process = args.realtime and args.worker == "process"
     pipeline: object
     if in_process:  # built in the worker process; this one only needs the settings' human model
@@ -93,6 +121,13 @@ def run(args: argparse.Namespace) -> int:
         retargeter = build_retargeter(method, hand, preset=args.preset, calibration=calibration)
         human, needs_angles = retargeter.human_hand, retargeter.needs_glove_angles
         pipeline = build_pipeline(retargeter, distance_m=args.distance, constrained=args.constrain)
+    if args.recording is None:
+        from respilot.cli.teleop_sim import run_sim
+
+        return run_sim(args, hand, method, pipeline if not in_process else ProcessWorker(recipe), None, _live_toggles(args, ()))
+    source = load_recording(args.recording)
+    check_timeline(source, args.recording)
+    check_side(source, args.side, args.recording)
     recording = source.completed(human, side=args.side, derive_angles=needs_angles)
     frames, bad = [], 0
     for i in range(len(recording)):
@@ -109,14 +144,12 @@ def run(args: argparse.Namespace) -> int:
         raise InvalidInputError(f"{args.recording}: no usable frame")
     fingers = tuple(f for f in hand.fingertips if f != "thumb")
     t0, duration = float(source.t_s[0]), float(source.t_s[-1] - source.t_s[0])
-    toggles: list[Any] = []
-    if args.toggle:
-        toggles.append(_scripted_toggles(args.toggle, fingers, duration, t0))
-    if args.pedal:
-        toggles.append(EvdevToggles(args.pedal, grab=True))
-    if args.keys:
-        toggles.append(TerminalToggles())
-        print("keys 1 / 2 / 3 toggle the index / middle / ring constraint", file=sys.stderr)
+    toggles = _live_toggles(args, [_scripted_toggles(args.toggle, fingers, duration, t0)] if args.toggle else [])
+    if args.sim:
+        from respilot.cli.teleop_sim import run_sim
+
+        worker = ProcessWorker(recipe) if in_process else pipeline
+        return run_sim(args, hand, method, worker, RecordedFrames(frames), toggles, duration_s=duration, t0=t0, bad=bad)
     if in_process:
         print("starting the retargeting worker process ...", file=sys.stderr, flush=True)
         pipeline = ProcessWorker(recipe)
@@ -166,9 +199,13 @@ def register(commands: argparse._SubParsersAction) -> None:  # type: ignore[type
     teleop = commands.add_parser("teleop", help="run the real-time pipeline (Algorithm 2 + filter) on a recording")
     # "-1:index" is a (bad) toggle, not an option: let it through to the check that says why
     teleop._negative_number_matcher = re.compile(r"^-\d+(\.\d*)?(:\w*)?$|^-\.\d+(:\w*)?$")
-    teleop.add_argument("--recording", type=Path, required=True, help="operator recording (.npz or .npy, as for retarget)")
+    teleop.add_argument("--recording", type=Path, help="operator recording (.npz or .npy, as for retarget); with --sim, optional")
     teleop.add_argument(
-        "--out", type=Path, required=True, help="command recording to write (.npz: t, q, q_c, status, constrained, joint_names)"
+        "--out",
+        type=Path,
+        required=True,
+        help="command recording to write (.npz: t, q, q_c, status, constrained, joint_names; with --sim also the "
+        "simulated joints, torques, object poses and the task score)",
     )
     teleop.add_argument("--method", choices=tuple(METHODS), help="method (default: resgp with --calibration, else hkvm)")
     teleop.add_argument("--preset", help="settings instead of the method's shipped preset (a name or a YAML file)")
@@ -206,6 +243,20 @@ def register(commands: argparse._SubParsersAction) -> None:  # type: ignore[type
         choices=("process", "thread"),
         default="process",
         help="with --realtime: the pipeline in a worker process (default: a slow solve cannot delay a tick) or a thread",
+    )
+    teleop.add_argument(
+        "--sim",
+        metavar="TASK",
+        choices=("rot_h", "rot_v", "p_to_q", "wrench", "card", "pivot"),
+        help="drive the simulated hand in a task scene (MuJoCo): rot_h, rot_v, p_to_q, wrench, card, pivot; without "
+        "--recording the task's scripted operator plays (its pedal presses too, unless --no-script-pedal)",
+    )
+    teleop.add_argument("--video", type=Path, help="with --sim: write an MP4 (or a .png strip) of the run, headless")
+    teleop.add_argument(
+        "--viewer", action="store_true", help="with --sim: MuJoCo's interactive viewer (needs a display; implies --realtime)"
+    )
+    teleop.add_argument(
+        "--no-script-pedal", action="store_true", help="with --sim and no recording: play the script without its pedal presses"
     )
     add_hand_options(teleop)
     teleop.set_defaults(run=run)

@@ -3,12 +3,16 @@
 Rows: a thumb-index pinch near the palm, the same pinch far from the palm, the thumb down at the base
 of the palm, a fist; columns: the operator's hand, then the robot configuration from each of the eight
 retargeters (as the paper's qualitative figure). Each pose is retargeted from a cold start, so no
-method profits from having tracked its way there. Drawings reuse the contact sheet's renderer.
+method profits from having tracked its way there. Drawings reuse the contact sheet's: the robot as
+shaded 3D renders of the simulated hand from two views (onto the palm, above; from the thumb side,
+below) where MuJoCo can render offscreen (``style="auto"`` or ``"render"``), else (or with
+``style="sticks"``) as stick figures; the operator's hand as the keypoint skeleton.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -22,6 +26,9 @@ from respilot.calibration.sheet import (
     _frames,
     _human_drawing,
     _robot_drawing,
+    _show_picture,
+    resolve_style,
+    robot_pictures,
 )
 from respilot.errors import ConfigError
 from respilot.evaluation.operators import OperatorProfile, paper_operators
@@ -34,6 +41,8 @@ from respilot.io.atomic import write_atomic
 from respilot.retarget.base import Retargeter
 
 FINGERS = ("thumb", "index", "middle", "ring")
+PALETTE = {"thumb": "#e07b00", "index": "#12a336", "middle": "#1f6fd1", "ring": "#8e44ad", "pinky": "#c6c6c6"}
+"""One colour per finger, the same on the operator's hand and on every robot (the robot has no pinky)."""
 
 
 def qualitative_poses(profile: OperatorProfile) -> list[tuple[str, NDArray[np.float64]]]:
@@ -63,14 +72,17 @@ def render_qualitative(
     methods: tuple[str, ...] = METHODS,
     nn_epochs: int | None = None,
     retargeters: dict[str, Retargeter] | None = None,
+    style: str = "auto",
 ) -> Path:
     """Draw the grid into a PNG at ``path`` and return the path (``retargeters``: already built ones for
-    this operator, e.g. from the workspace evaluation, so nothing is calibrated or trained twice)."""
+    this operator, e.g. from the workspace evaluation, so nothing is calibrated or trained twice;
+    ``style``: the robot as ``render``, ``sticks`` or ``auto``, renders where possible)."""
     try:
         from matplotlib.backends.backend_agg import FigureCanvasAgg
         from matplotlib.figure import Figure
     except ImportError:
         raise ConfigError("the qualitative figure needs matplotlib: pip install 'respilot[viz]'") from None
+    style = resolve_style(style)
     hand = hand if hand is not None else RobotHand.load("allegro_right")
     profile = profile if profile is not None else paper_operators()[2]
     if retargeters is None:
@@ -89,13 +101,19 @@ def render_qualitative(
         cells.append(row)
 
     camera = _Camera.looking(VIEW_ELEVATION_DEG, VIEW_AZIMUTH_DEG)
-    human_drawings = [_human_drawing(profile.operator.hand, row[0]) for row in cells]
-    robot_drawings = [_robot_drawing(hand, pose) for row in cells for pose in row[1:]]
-    cell_in = 1.9
-    frames = _frames(camera, (robot_drawings,), cell_in, cell_in * 0.85)
+    human_drawings = [_human_drawing(profile.operator.hand, row[0], PALETTE) for row in cells]
+    robot_poses = [pose for row in cells for pose in row[1:]]
+    cell_in, dpi = 1.9, 110
+    robot_drawings: list[Any]  # _Drawing (sticks) or (H, W, 3) pictures (render)
+    if style == "render":
+        robot_drawings = robot_pictures(hand, robot_poses, round(cell_in * dpi), round(cell_in * 0.85 * dpi), palette=PALETTE)
+        frames = [(cell_in, (np.zeros(2), np.zeros(2)))]
+    else:
+        robot_drawings = [_robot_drawing(hand, pose, PALETTE) for pose in robot_poses]
+        frames = _frames(camera, (robot_drawings,), cell_in, cell_in * 0.85)
     human_frames = _frames(camera, (human_drawings,), cell_in, cell_in * 0.85)
     columns = 1 + len(methods)
-    figure = Figure(figsize=(cell_in * columns, cell_in * len(cells) + 0.6), dpi=110, facecolor="white")
+    figure = Figure(figsize=(cell_in * columns, cell_in * len(cells) + 0.6), dpi=dpi, facecolor="white")
     FigureCanvasAgg(figure)
     height = cell_in * len(cells) + 0.6
     for r, row in enumerate(cells):
@@ -106,7 +124,11 @@ def render_qualitative(
                 _draw_hand(ax, human_drawings[r], camera, human_frames[0][1])
                 ax.set_title(f"operator: {pose.id}", fontsize=8)
             else:
-                _draw_hand(ax, robot_drawings[r * len(methods) + c - 1], camera, frames[0][1])
+                drawing = robot_drawings[r * len(methods) + c - 1]
+                if isinstance(drawing, np.ndarray):
+                    _show_picture(ax, drawing)
+                else:
+                    _draw_hand(ax, drawing, camera, frames[0][1])
                 ax.set_title(pose.id, fontsize=9)
     figure.text(
         0.5,
@@ -114,6 +136,15 @@ def render_qualitative(
         f"Qualitative comparison ({profile.name}; each pose retargeted from a cold start)",
         ha="center",
         fontsize=13,
+    )
+    figure.text(
+        0.5,
+        1.0 - 0.5 / height,
+        "thumb orange, index green, middle blue, ring purple"
+        + ("; robots seen onto the palm (top) and from the thumb side" if style == "render" else ""),
+        ha="center",
+        fontsize=8.5,
+        color="#444444",
     )
     target = Path(path)
     write_atomic(target, lambda file: figure.savefig(file, format="png", facecolor="white"))

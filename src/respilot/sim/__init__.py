@@ -10,9 +10,14 @@ retargeters share one kinematic source.
 
 from __future__ import annotations
 
+import os
 from typing import Any
 
 from respilot.errors import RespilotError
+
+if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+    # headless: MuJoCo picks its offscreen GL backend when it is imported; EGL works without a display
+    os.environ.setdefault("MUJOCO_GL", "egl")
 
 __all__ = ["require_mujoco"]
 

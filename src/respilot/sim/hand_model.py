@@ -124,6 +124,7 @@ def build_hand_spec(hand: RobotHand, mount: Mounting | str = "palm_up", params: 
     except Exception as error:
         raise SimulationError(f"MuJoCo could not read URDF {hand.description.urdf_path}: {error}") from None
     spec.modelname = f"{hand.name}_{mount.name}"
+    spec.compiler.discardvisual = False  # the URDF's visuals were skipped while parsing; visual-only geoms added later stay
     spec.option.timestep = params.timestep_s
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC

@@ -156,7 +156,7 @@ def run_task(
     start = time.perf_counter()
     stats = runner.run(duration_s=duration_s if duration_s is not None else script.duration_s, realtime=realtime)
     wall = time.perf_counter() - start
-    trace = sink.trace.arrays()
+    trace = sink.trace
     if trace.error:
         score = TaskScore(0.0, None, f"the physics stopped: {trace.error}")
     elif len(trace.t) == 0:

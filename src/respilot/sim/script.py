@@ -15,7 +15,7 @@ operator's keypoints (from the human hand model), so every retargeter can take i
 from __future__ import annotations
 
 import functools
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -133,7 +133,7 @@ class OperatorScript:
 
     @staticmethod
     def build(
-        steps: Sequence[tuple[float, NDArray[np.float64] | Mapping[str, float], str]],
+        steps: Sequence[tuple[float, NDArray[np.float64], str]],
         pedal: Sequence[tuple[float, str]] = (),
         *,
         notes: str = "",
@@ -144,8 +144,7 @@ class OperatorScript:
         keyframes, t = [], 0.0
         for duration, angles, label in steps:
             t += float(duration)
-            value = pose(**angles) if isinstance(angles, Mapping) else np.asarray(angles, dtype=np.float64)
-            keyframes.append(Keyframe(t, value, label))
+            keyframes.append(Keyframe(t, np.asarray(angles, dtype=np.float64), label))
         presses = tuple(PedalPress(float(time_s), finger) for time_s, finger in pedal)
         return OperatorScript(tuple(keyframes), presses, t + tail_s, notes)
 
@@ -159,6 +158,10 @@ class ScriptedOperatorSource:
         self.rate_hz = rate_hz
         self._index = -1
         self._frame: HandFrame | None = None
+        # the whole script's samples at once (the hand model is vectorised): frames are then cheap to hand out
+        n = int(np.floor(script.duration_s * rate_hz + 1e-9)) + 1
+        self._angles = np.stack([self.angles_at(k / rate_hz) for k in range(n)])
+        self._keypoints = self.operator.hand.keypoints(self._angles)
 
     def angles_at(self, time_s: float) -> NDArray[np.float64]:
         """The glove angles the operator's hand has at ``time_s`` (their personal version of the script)."""
@@ -174,5 +177,8 @@ class ScriptedOperatorSource:
             return None
         if index != self._index:
             self._index = index
-            self._frame = self.frame_at(index / self.rate_hz)
+            if index < len(self._angles):
+                self._frame = HandFrame(index / self.rate_hz, self._angles[index], self._keypoints[index])
+            else:  # after the script: the operator holds the last pose
+                self._frame = self.frame_at(index / self.rate_hz)
         return self._frame

@@ -1,0 +1,111 @@
+"""``respilot teleop --sim TASK``: the teleop pipeline driving the simulated hand in a task scene.
+
+The input is what ``teleop`` takes (a recording, scripted toggles, keys, a pedal) or, without a
+recording, the task's scripted operator. The control loop, filter and worker are teleop's; the commands go
+to the simulated hand (PD torques, physics). MuJoCo's interactive viewer opens where a display exists
+(``--viewer``); otherwise the run is headless and ``--video`` records it. ``--out`` gets the command
+recording plus the simulated joints, torques, object poses and the task's score
+(:mod:`respilot.sim.record`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from typing import Any
+
+from respilot.cli.common import say
+
+
+def run_sim(
+    args: argparse.Namespace,
+    hand: Any,
+    method: str,
+    pipeline: Any,
+    frames: Any,
+    toggles: list[Any],
+    *,
+    duration_s: float | None = None,
+    t0: float = 0.0,
+    bad: int = 0,
+) -> int:
+    from respilot.pipeline import Pipeline
+    from respilot.sim.physics import SimParameters
+    from respilot.sim.record import save_sim_record
+    from respilot.sim.run import run_task
+    from respilot.sim.tasks import get_task
+
+    task = get_task(args.sim)
+    params = SimParameters(control_rate_hz=args.rate, physics_rate_hz=args.rate * max(1, -(-1000 // int(args.rate))))
+    observers: list[Any] = []
+    if args.video is not None:
+        from respilot.sim.render import VideoRecorder
+
+        observers.append(VideoRecorder(args.video, fps=30, view="task"))
+    viewer = None
+    if args.viewer:
+        if os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"):
+            viewer = _PassiveViewer()
+            observers.append(viewer)
+        else:
+            print("warning: --viewer: no display here; running headless (use --video to record the run)", file=sys.stderr)
+    script_duration = task.script().duration_s
+    if frames is None:
+        say(f"[teleop] {task.title}: the task's scripted operator through {method} ({script_duration:.1f} s)")
+    try:
+        run = run_task(
+            task,
+            pipeline,
+            method=method,
+            hand=hand,
+            use_pedal=not args.no_script_pedal,
+            params=params,
+            source=frames,
+            toggles=toggles,
+            duration_s=None if frames is None else (duration_s or 0.0) + 2.0 / args.rate,
+            observers=observers,
+            realtime=args.realtime,
+        )
+    finally:
+        for toggle_source in toggles:
+            toggle_source.close()
+        if not isinstance(pipeline, Pipeline):
+            pipeline.close()
+        if viewer is not None:
+            viewer.close()
+    for observer in observers:
+        if observer is not viewer:
+            observer.close()
+    save_sim_record(run, args.out, keypoint_names=hand.keypoint_names, time_offset_s=t0)
+    time_text = "" if run.score.time_s is None else f" at {run.score.time_s:.1f} s"
+    print(
+        f"{task.name}: score {run.score.score:g}{time_text}: {run.score.reason}\n"
+        f"{method}: {run.stats.frames} frames ({run.stats.dropped_frames} dropped), {run.stats.ticks} control ticks, "
+        f"{run.realtime_factor:.1f}x real time"
+    )
+    if bad:
+        print(f"warning: {bad} bad frames skipped (--on-bad-frame hold): the previous command was held", file=sys.stderr)
+    for error in run.stats.errors:
+        print(f"warning: {error}", file=sys.stderr)
+    print(f"wrote {args.out}" + (f" and {args.video}" if args.video is not None else ""))
+    return 0 if not run.trace.error else 1
+
+
+class _PassiveViewer:
+    """MuJoCo's interactive viewer, synced after each control tick (needs a display)."""
+
+    def __init__(self) -> None:
+        self._handle: Any = None
+
+    def __call__(self, simulation: Any, command: Any) -> None:
+        if self._handle is None:
+            import mujoco.viewer
+
+            self._handle = mujoco.viewer.launch_passive(simulation.model, simulation.data)
+        if self._handle.is_running():
+            self._handle.sync()
+
+    def close(self) -> None:
+        if self._handle is not None:
+            self._handle.close()
