@@ -3,11 +3,13 @@
     respilot bench [--json PATH] [--frames N] [--seed S] [--only NAME ...]
     respilot retarget IN.npz --out OUT.npz [--method hkvm] [--preset NAME|FILE] [--calibration FILE]
     respilot calibrate (--synthetic | --recording REC.npz) --out CALIBRATION.json [--preset resgp]
-    respilot calibration-sheet [--out calibration_poses.png]
+    respilot calibration-sheet [--out calibration_poses.png] [--style auto|render|sticks]
     respilot calibration-poses --out LIB.yaml [--urdf PATH --hand-yaml PATH]
     respilot teleop --recording SESSION.npz [--calibration FILE] --out COMMANDS.npz [--toggle 1.5:index ...]
+    respilot teleop --sim TASK [--recording SESSION.npz] --out RUN.npz [--video RUN.mp4] [--viewer]
     respilot evaluate workspace [--operators 5] [--out DIR] [--quick]
-    respilot evaluate qualitative [--out PNG]
+    respilot evaluate qualitative [--out PNG] [--style auto|render|sticks]
+    respilot evaluate tasks [--out DIR] [--methods ...] [--tasks ...] [--video mp4|png|none]
     respilot demo [--out build/demo] [--quick]
     respilot hands | respilot presets
 

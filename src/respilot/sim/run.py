@@ -72,10 +72,10 @@ def build_task_simulation(task: Task, hand: RobotHand, params: SimParameters | N
     except Exception as error:  # MjSpec refuses bad elements as they are added (ValueError and others)
         raise SimulationError(f"task {task.name!r}: the scene could not be built: {error}") from None
     simulation = HandSimulation(hand, spec, params, name=f"task {task.name!r}")
-    q0 = task.initial_q(hand)
-    simulation.reset(q0)
+    simulation.reset(task.initial_q(hand))
+    hold = task.settle_q(hand)
     for _ in range(round(task.settle_s * params.control_rate_hz)):
-        simulation.step(q0)
+        simulation.step(hold)
     simulation.data.time = 0.0
     return simulation
 

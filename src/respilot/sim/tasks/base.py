@@ -65,6 +65,11 @@ class Task(ABC):
         """The hand's configuration when the run starts (the script's first pose should match it)."""
         return hand.clip(np.zeros(hand.n_joints))
 
+    def settle_q(self, hand: RobotHand) -> NDArray[np.float64]:
+        """The set point the hand holds while the scene settles (default: its start configuration; a task that
+        starts with an object held squeezes it by setting this a little inside the object)."""
+        return self.initial_q(hand)
+
     @abstractmethod
     def script(self) -> OperatorScript:
         """The operator's practised script for this task."""

@@ -1,0 +1,149 @@
+"""P-to-Q in simulation: the screwdriver at rest on the palm, the detector on hand-made traces, the Res-GP run's score."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+pytest.importorskip("mujoco")
+
+from respilot.hands.robot import RobotHand
+from respilot.sim.run import build_task_simulation, run_task, task_calibration, task_pipeline
+from respilot.sim.sink import TaskTrace
+from respilot.sim.tasks import get_task
+from respilot.sim.tasks.p_to_q import (
+    COM_OFFSET_M,
+    HANDLE_INSCRIBED_RADIUS_M,
+    HANDLE_LENGTH_M,
+    PALM_FACE_Z_M,
+    SCREWDRIVER_MASS_KG,
+    TASK,
+    TIP_RADIUS_M,
+    lowest_point_m,
+    quadpod_state,
+    quat_z_to,
+    surface_gap_m,
+)
+
+RATE_HZ = 300.0
+MEASURED_RESGP_SCORE = 0.0
+"""What the scripted Res-GP run scores (three of the four tips on the screwdriver: see docs/tasks/p_to_q.md)."""
+
+
+def make_trace(
+    seconds: float = 2.0,
+    *,
+    tilt_deg: float = 0.0,
+    butt_clearance_m: float = 0.01,
+    off_tip: str | None = None,
+    fall_from_s: float | None = None,
+) -> TaskTrace:
+    """A screwdriver held shaft-up above the palm centre, tilted about world y, with the four tips on its handle 20 mm
+    below the junction (thumb +x, index +y, middle -x, ring -y of its axis); ``off_tip`` lifts one tip 2 cm off it,
+    ``fall_from_s`` lets it drop from the tips from that time on."""
+    n = round(seconds * RATE_HZ)
+    t = np.arange(n) / RATE_HZ
+    tilt = np.deg2rad(tilt_deg)
+    axis = np.array([np.sin(tilt), 0.0, np.cos(tilt)])
+    butt = np.array([0.03, 0.0, PALM_FACE_Z_M + butt_clearance_m])
+    junction = butt + HANDLE_LENGTH_M * axis
+    origin = np.tile(junction, (n, 1))
+    if fall_from_s is not None:
+        falling = np.clip(t - fall_from_s, 0.0, None)
+        origin[:, 2] -= 0.5 * 9.81 * falling**2
+    quat = np.tile(quat_z_to(axis), (n, 1))
+    grip = junction - 0.02 * axis
+    side_x = np.array([np.cos(tilt), 0.0, -np.sin(tilt)])
+    side_y = np.array([0.0, 1.0, 0.0])
+    reach = HANDLE_INSCRIBED_RADIUS_M + TIP_RADIUS_M  # tip spheres on the flats
+    tips = np.zeros((n, 6, 3))
+    for k, direction in zip((2, 3, 4, 5), (side_x, side_y, -side_x, -side_y), strict=True):
+        tips[:, k] = grip + reach * direction
+    if off_tip is not None:
+        k = {"thumb": 2, "index": 3, "middle": 4, "ring": 5}[off_tip]
+        tips[:, k] += 0.02 * (tips[0, k] - grip) / reach
+    trace = TaskTrace(("j",), (), ("screwdriver",))
+    trace.t = t
+    trace.object_pose = {"screwdriver": np.concatenate([origin, quat], axis=1)}
+    trace.fingertips_world = tips
+    return trace
+
+
+def _single(pose: np.ndarray) -> TaskTrace:
+    trace = TaskTrace(("j",), (), ("screwdriver",))
+    trace.t = np.zeros(1)
+    trace.object_pose = {"screwdriver": pose}
+    trace.fingertips_world = np.zeros((1, 6, 3))
+    return trace
+
+
+def test_scene_compiles_and_the_screwdriver_rests_on_the_palm(allegro: RobotHand) -> None:
+    sim = build_task_simulation(TASK, allegro)
+    body = sim.model.body("screwdriver")
+    assert body.mass[0] == pytest.approx(SCREWDRIVER_MASS_KG)
+    assert body.ipos[2] == pytest.approx(COM_OFFSET_M)
+    assert -float(np.min(sim.data.contact.dist[: sim.data.ncon])) < 1e-3  # resting, not sunk into the palm
+    before = sim.body_pose("screwdriver")
+    pose0 = np.concatenate([before.position_m, before.quaternion_wxyz])[None]
+    assert np.rad2deg(quadpod_state(_single(pose0))["tilt_rad"][0]) == pytest.approx(90.0, abs=5.0)  # lying down
+    model = sim.model
+    touching = {model.body(model.geom_bodyid[g]).name for c in sim.data.contact[: sim.data.ncon] for g in (c.geom1, c.geom2)}
+    assert {"screwdriver", allegro.description.palm_frame} <= touching  # on the palm (and the middle finger)
+    assert -0.004 < lowest_point_m(pose0)[0, 2] - PALM_FACE_Z_M < 0.001
+    q0 = TASK.initial_q(allegro)
+    for _ in range(60):
+        sim.step(q0)
+    after = sim.body_pose("screwdriver")
+    assert np.linalg.norm(after.position_m - before.position_m) < 1e-4
+    assert np.abs(after.quaternion_wxyz - before.quaternion_wxyz).max() < 1e-3
+
+
+def test_geometry_helpers_measure_the_hull() -> None:
+    pose0 = np.concatenate([[0.0, 0.0, 0.5], quat_z_to(np.array([1.0, 0.0, 0.0]))])[None]  # lying along +x
+    # 4 mm over the handle's top flat, 2 mm over the shaft
+    above = [[-0.05, 0.0, 0.5 + HANDLE_INSCRIBED_RADIUS_M + 0.004], [0.05, 0.0, 0.5 + 0.003 + 0.002]]
+    points = np.array([above])
+    assert surface_gap_m(pose0, points)[0] == pytest.approx([0.004, 0.002], abs=1e-9)
+    assert lowest_point_m(pose0)[0, 2] == pytest.approx(0.5 - HANDLE_INSCRIBED_RADIUS_M)  # a flat faces down
+
+
+def test_detector_success_half_and_failures() -> None:
+    success = TASK.score(make_trace())
+    assert success.score == 1.0, success.reason
+    assert success.time_s is not None and success.time_s < 0.1
+
+    on_palm = TASK.score(make_trace(butt_clearance_m=0.0005))
+    assert on_palm.score == 0.5 and "palm" in on_palm.reason
+
+    tilted = TASK.score(make_trace(tilt_deg=45.0, butt_clearance_m=0.02))
+    assert tilted.score == 0.5 and "tilted" in tilted.reason
+    assert np.rad2deg(quadpod_state(make_trace(tilt_deg=45.0))["tilt_rad"][0]) == pytest.approx(45.0)
+
+    three = TASK.score(make_trace(off_tip="index"))
+    assert three.score == 0.0 and "index" not in three.reason.split(":")[-1]
+
+    dropped = TASK.score(make_trace(3.0, fall_from_s=1.5))
+    assert dropped.score == 0.0 and "dropped" in dropped.reason
+
+    brief = TASK.score(make_trace(0.5))  # held only for 0.5 s
+    assert brief.score == 0.0
+
+
+@pytest.fixture(scope="module")
+def resgp_run(allegro: RobotHand):  # type: ignore[no-untyped-def]
+    calibration = task_calibration(allegro)
+    return run_task(get_task("p_to_q"), task_pipeline("resgp", allegro, calibration), method="resgp")
+
+
+def test_scripted_resgp_run_scores_as_measured(resgp_run) -> None:  # type: ignore[no-untyped-def]
+    assert TASK.script().fingers_used() == ("index", "middle", "ring")  # the operator uses the constraints
+    assert resgp_run.trace.error == ""
+    assert resgp_run.trace.constrained.any()
+    assert resgp_run.score.score == MEASURED_RESGP_SCORE, resgp_run.score.reason
+    assert TASK.score(resgp_run.trace) == resgp_run.score  # the detector is a function of the trace
+    state = quadpod_state(resgp_run.trace)
+    assert np.rad2deg(state["tilt_rad"][0]) > 80.0  # it started lying down
+    assert np.rad2deg(state["tilt_rad"][-1]) < 30.0  # and ends standing against the fingers
+    assert state["palm_supports"][-1]  # on its butt
+    touching = state["gaps_m"][-1] <= 0.003
+    assert touching[0] and touching[2] and touching[3] and not touching[1]  # thumb, middle, ring on it; the index off
