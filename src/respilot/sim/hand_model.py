@@ -129,6 +129,7 @@ def build_hand_spec(hand: RobotHand, mount: Mounting | str = "palm_up", params: 
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
     spec.option.impratio = 10.0  # stiffer friction, less slip in a held grasp (MuJoCo's advice for grasping)
+    spec.option.noslip_iterations = params.noslip_iterations  # static friction: a held object does not creep
     bodies = {body.name: body for body in spec.bodies}
     tip_bodies = set()
     for keypoint in hand.description.keypoints:

@@ -14,7 +14,12 @@ the retargeters and the simulation). What a URDF does not carry is set here:
 - ``fingertip_friction`` 1.0 (rubber tips; the paper's hand wore Xela tactile skins, also rubber-like),
   ``link_friction`` 0.5 (plastic link shells); torsional 0.005 m and rolling 1e-4 m on the fingertips,
   so a pinch can resist twisting as a soft pad does.
-- ``physics_rate_hz`` 1200: four physics steps per 300 Hz control tick (the issue asks for 1 kHz or finer).
+- ``physics_rate_hz`` 1200: four physics steps per 300 Hz control tick (1 kHz or finer).
+- ``noslip_iterations`` 0 (MuJoCo's default): its soft contacts let a firmly held object creep (a pinched
+  82 g screwdriver slides about 3.7 mm/s); 5 iterations of the no-slip pass enforce static friction as real
+  contacts have it (0.01 mm/s) at about 2.5 times the cost of a physics step in contact. The task scripts were
+  practised with the default; with the pass, held objects stick harder (a loosened Pivot grasp no longer
+  lets the screwdriver swing down), so the scripts would need practising again.
 """
 
 from __future__ import annotations
@@ -44,6 +49,7 @@ class SimParameters:
     torsional_friction_m: float = 0.005
     rolling_friction_m: float = 1e-4
     gravity_compensation: bool = True
+    noslip_iterations: int = 0
 
     def __post_init__(self) -> None:
         for name in ("control_rate_hz", "physics_rate_hz", "kp_nm_per_rad", "torque_limit_nm", "armature_kgm2"):
@@ -54,6 +60,8 @@ class SimParameters:
             value = getattr(self, name)
             if not (np.isfinite(value) and value >= 0):
                 raise ConfigError(f"SimParameters.{name} must be non-negative, got {value}")
+        if self.noslip_iterations < 0:
+            raise ConfigError(f"SimParameters.noslip_iterations must be >= 0, got {self.noslip_iterations}")
         ratio = self.physics_rate_hz / self.control_rate_hz
         if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
             raise ConfigError(

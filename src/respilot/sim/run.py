@@ -32,7 +32,15 @@ from respilot.sim.simulation import HandSimulation
 from respilot.sim.sink import SimulationSink, TaskTrace
 from respilot.sim.tasks.base import Task, TaskScore
 
-__all__ = ["TaskRun", "build_task_simulation", "default_operator", "run_task", "task_calibration", "task_pipeline"]
+__all__ = [
+    "TaskRun",
+    "build_task_simulation",
+    "default_operator",
+    "run_task",
+    "task_calibration",
+    "task_pipeline",
+    "without_deadlines",
+]
 
 Observer = Callable[[HandSimulation, Command], None]
 
@@ -42,23 +50,43 @@ def default_operator() -> SyntheticOperator:
     return SyntheticOperator()
 
 
+def without_deadlines(config: Any) -> Any:
+    """The same settings with no wall-clock solver deadline (``time_budget_ms`` None, in the base too): on the
+    simulated clock a run must not depend on how busy the machine was."""
+    import msgspec
+
+    if hasattr(config, "base"):
+        config = msgspec.structs.replace(config, base=without_deadlines(config.base))
+    if hasattr(config, "time_budget_ms"):
+        config = msgspec.structs.replace(config, time_budget_ms=None)
+    return config
+
+
 def task_calibration(hand: RobotHand, operator: SyntheticOperator | None = None) -> Calibration:
-    """The operator's calibration on the hand's 24 poses (fitted here, a few seconds)."""
+    """The operator's calibration on the hand's 24 poses (fitted here, a few seconds), with the shipped Res-GP
+    settings less their solver deadline (:func:`without_deadlines`)."""
     from respilot.calibration.fit import calibrate
     from respilot.calibration.poses import load_pose_library
+    from respilot.config.load import load_config
 
     operator = operator if operator is not None else default_operator()
     library = load_pose_library(hand=hand)
     samples = operator.calibrate(library)
-    return calibrate(samples, hand, library, operator={"name": operator.name, "synthetic": True}, direct_gp=False)
+    settings = without_deadlines(load_config("resgp"))
+    return calibrate(
+        samples, hand, library, operator={"name": operator.name, "synthetic": True}, settings=settings, direct_gp=False
+    )
 
 
 def task_pipeline(method: str, hand: RobotHand, calibration: Calibration | None) -> Pipeline:
-    """Algorithm 2 for ``method`` (the paper's 1 cm constraint distance)."""
-    from respilot.factory import build_pipeline, build_retargeter
+    """Algorithm 2 for ``method`` (the paper's 1 cm constraint distance), deterministic: the shipped settings
+    without wall-clock deadlines (Res-GP's come from the calibration, :func:`task_calibration`)."""
+    from respilot.factory import build_pipeline, build_retargeter, resolve_config
 
-    needs = method in ("resgp", "resnn", "gp", "nn", "joint")
-    retargeter = build_retargeter(method, hand, calibration=calibration if needs else None)
+    if method in ("resgp", "resnn", "gp", "nn", "joint"):
+        retargeter = build_retargeter(method, hand, calibration=calibration)
+    else:
+        retargeter = build_retargeter(without_deadlines(resolve_config(method)), hand)
     return build_pipeline(retargeter)
 
 

@@ -1,0 +1,353 @@
+"""Task 5, Card: slide a card lying on a table over the table's edge, pinch it between thumb and finger, lift it.
+
+Where it sits in the data path: a task scene for :func:`respilot.sim.run.run_task`. It adds a table and a
+card to the palm-down hand's MuJoCo spec, gives the scripted operator's keyframes and pedal presses (the glove
+side of the loop) and scores the :class:`~respilot.sim.sink.TaskTrace` the simulated hand recorded.
+
+Scene. ``palm_down`` mounting: palm face at world z = 0.1189 m, fingers toward +x, thumb toward +y. There is
+no arm, so the hand never moves. The table top (:data:`TABLE_TOP_Z_M`, 50 mm above the world origin, 69 mm
+below the palm face) is where the middle fingertip (a 12 mm sphere) rests on a card lying on it; its edge
+(:data:`TABLE_EDGE_X_M`) runs across the hand under the middle of the palm, parallel to world y, with the table
+on the fingers' side (+x), so the thumb can reach under a card that overhangs the edge.
+
+The card is an ISO/IEC 7810 ID-1 card (credit-card size): 85.6 x 54.0 x 0.76 mm, 5 g (PVC, about 1.4 g/cm^3
+x 3.5 cm^3 = 4.9 g), friction 0.35 (PVC on the table's laminate; dry plastic-on-plastic 0.3-0.4), table 0.4;
+MuJoCo takes the larger coefficient of a pair, so against the rubber fingertips (1.0) the hand's value applies.
+It is a rigid box of the real thickness (at rest on the table it neither sinks nor jitters, see the tests; a rigid
+card cannot bend). It lies with its long side along world x, its near edge :data:`CARD_START_GAP_M` inside the
+table's edge. MuJoCo's soft contacts let a fingertip pressing on it with about 0.5 N sink 1-2 mm, i.e. through the
+card to the table below, so the script presses lightly; thickening the card to 2 mm did not change that (the
+compliance comes from the 5 g body's small effective mass), so the real thickness is kept.
+
+Detector (from the trace: the card's pose and the fingertips; tolerances are the constants below). Final
+window = the last :data:`FINAL_WINDOW_S` of the run.
+
+- *touching the table* at a tick: a point of the card (corners and edge midpoints of both faces) lies within
+  :data:`TABLE_TOUCH_M` of the table's box; *clear*: every such point is at least :data:`CLEAR_M` from it.
+- *pinched* at a tick: the thumb tip and one finger tip are on opposite sides of the card's plane, each within
+  :data:`PINCH_GAP_M` of touching its face, with the tip centres over the card (their projections on its plane
+  inside its outline grown by :data:`PINCH_OUTLINE_MARGIN_M`).
+- 1: over the final window pinched and clear of the table, and moving less than :data:`HELD_MOTION_M`; time = the
+  first tick from which it stays pinched and clear to the end.
+- 0.5: over the final window pinched but touching the table (not lifted off), or clear of the table and still but
+  not held by a two-sided pinch (held by one fingertip or resting on the links); time = the first tick of the
+  window's state.
+- 0: otherwise (left on the table, or dropped).
+
+Script (authored against Res-GP, watching rendered frames, the fingertips and the card's pose; the shapes are
+:data:`SCRIPT_POSES_DEG`): the thumb parks under the table's edge; the middle fingertip comes down on the card
+and draws it toward the wrist until it overhangs the edge; the middle moves above the overhang and presses it
+onto the thumb; the middle pedal turns on the thumb-middle constraint (1 cm: it squeezes); thumb and middle rise
+40 mm; hold. What happens on the robot: the card slides until its balance point passes the edge and tips onto
+the waiting thumb (the thumb's last link catches it), the middle finger presses it there, and the lift carries
+it off the table held between the thumb's tip, the middle finger's last link and the palm, steeply tilted: off
+the table but not in a fingertip pinch, 0.5 by the rules above. A fingertip pinch of the overhang from below is
+out of this hand's reach: with the palm down and the edge under the palm, the thumb comes from above, so its
+distal link crosses the card's plane over the overhang (checked in a variant of this scene with the table top
+10 mm lower: of 1500 thumb postures sampled through Res-GP, none puts the tip under a 30 mm overhang without
+the link through the card).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from respilot.calibration.poses import load_pose_library
+from respilot.glove import GLOVE_CHANNELS, HUMAN_RANGE_RAD
+from respilot.hands.robot import RobotHand
+from respilot.sim.hand_model import Mounting
+from respilot.sim.script import OperatorScript, pose
+from respilot.sim.sink import TaskTrace
+from respilot.sim.tasks.base import Task, TaskScore, add_box, add_free_body, quat_rotate
+
+__all__ = ["TASK", "CardTask", "card_points_world_m", "pinched", "table_distance_m"]
+
+TABLE_TOP_Z_M = 0.050
+TABLE_EDGE_X_M = -0.015
+TABLE_HALF_SIZE_M = (0.10, 0.15, 0.009)
+TABLE_FRICTION = 0.4
+
+CARD_HALF_M = (0.0428, 0.027, 0.00038)
+CARD_MASS_KG = 0.005
+CARD_FRICTION = 0.35
+CARD_START_GAP_M = 0.003
+CARD_Y_M = 0.0
+CARD_POSITION_M = (TABLE_EDGE_X_M + CARD_START_GAP_M + CARD_HALF_M[0], CARD_Y_M, TABLE_TOP_Z_M + CARD_HALF_M[2])
+
+TIP_RADIUS_M = 0.012
+TABLE_TOUCH_M = 0.0015
+CLEAR_M = 0.005
+PINCH_GAP_M = 0.003
+PINCH_OUTLINE_MARGIN_M = 0.004
+HELD_MOTION_M = 0.01
+FINAL_WINDOW_S = 0.5
+
+
+def _card_points_body() -> NDArray[np.float64]:
+    hx, hy, hz = CARD_HALF_M
+    outline = [(sx * hx, sy * hy) for sx in (-1, 1) for sy in (-1, 1)] + [(0, hy), (0, -hy), (hx, 0), (-hx, 0)]
+    return np.array([(x, y, sz * hz) for x, y in outline for sz in (-1, 1)], dtype=np.float64)
+
+
+CARD_POINTS_BODY_M = _card_points_body()
+"""Corners and edge midpoints of both faces of the card, in its body frame [m]."""
+
+
+def card_points_world_m(card_pose: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(T, P, 3) the card's outline points in the world [m] from its pose rows (position, quaternion)."""
+    pose_t = np.asarray(card_pose, dtype=np.float64).reshape(-1, 7)
+    result: NDArray[np.float64] = quat_rotate(pose_t[:, None, 3:], CARD_POINTS_BODY_M[None]) + pose_t[:, None, :3]
+    return result
+
+
+def table_distance_m(points_m: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Distance [m] from points (..., 3) to the table's box (0 inside)."""
+    centre = np.array([TABLE_EDGE_X_M + TABLE_HALF_SIZE_M[0], 0.0, TABLE_TOP_Z_M - TABLE_HALF_SIZE_M[2]])
+    outside = np.maximum(np.abs(np.asarray(points_m) - centre) - np.asarray(TABLE_HALF_SIZE_M), 0.0)
+    result: NDArray[np.float64] = np.linalg.norm(outside, axis=-1)
+    return result
+
+
+def pinched(trace: TaskTrace) -> NDArray[np.bool_]:
+    """Per tick: the thumb tip and a finger tip are on opposite faces of the card, touching it, over its outline."""
+    pose_t = np.asarray(trace.object_pose["card"], dtype=np.float64)
+    tips = np.asarray(trace.fingertips_world, dtype=np.float64)
+    # tip centres in the card's frame: rotate by the inverse quaternion
+    inverse = pose_t[:, 3:] * np.array([1.0, -1.0, -1.0, -1.0])
+    local = quat_rotate(inverse[:, None, :], tips[:, 2:6] - pose_t[:, None, :3])
+    hx, hy, hz = CARD_HALF_M
+    over = (np.abs(local[..., 0]) <= hx + PINCH_OUTLINE_MARGIN_M) & (np.abs(local[..., 1]) <= hy + PINCH_OUTLINE_MARGIN_M)
+    touching = over & (np.abs(np.abs(local[..., 2]) - hz - TIP_RADIUS_M) <= PINCH_GAP_M)
+    side = np.sign(local[..., 2])
+    thumb = touching[:, 0]
+    fingers = touching[:, 1:] & (side[:, 1:] == -side[:, :1])
+    result: NDArray[np.bool_] = thumb & fingers.any(axis=1)
+    return result
+
+
+def _set(angles_rad: NDArray[np.float64], channels_deg: dict[str, float]) -> NDArray[np.float64]:
+    """A pose with some glove channels set to ``channels_deg`` [deg]."""
+    out = np.array(angles_rad, dtype=np.float64)
+    for name, value in channels_deg.items():
+        out[GLOVE_CHANNELS.index(name)] = np.deg2rad(value)
+    return np.clip(out, HUMAN_RANGE_RAD[:, 0], HUMAN_RANGE_RAD[:, 1])
+
+
+SCRIPT_POSES_DEG: dict[str, dict[str, float]] = {
+    "above": {
+        "thumb_cmc_spread": -7.5,
+        "thumb_cmc_flex": 35.0,
+        "thumb_mcp_flex": 51.3,
+        "thumb_ip_flex": 36.5,
+        "middle_mcp_spread": -8.0,
+        "middle_mcp_flex": -8.6,
+        "middle_pip_flex": 88.1,
+        "middle_dip_flex": 73.2,
+    },
+    "press": {
+        "thumb_cmc_spread": -6.3,
+        "thumb_cmc_flex": 33.0,
+        "thumb_mcp_flex": 52.5,
+        "thumb_ip_flex": 38.0,
+        "middle_mcp_spread": -8.0,
+        "middle_mcp_flex": -3.7,
+        "middle_pip_flex": 84.6,
+        "middle_dip_flex": 67.5,
+    },
+    "slide 1": {
+        "thumb_cmc_spread": -7.2,
+        "thumb_cmc_flex": 33.5,
+        "thumb_mcp_flex": 51.6,
+        "thumb_ip_flex": 36.9,
+        "middle_mcp_spread": -8.0,
+        "middle_mcp_flex": 0.2,
+        "middle_pip_flex": 84.8,
+        "middle_dip_flex": 69.3,
+    },
+    "slide 2": {
+        "thumb_cmc_spread": -7.7,
+        "thumb_cmc_flex": 35.0,
+        "thumb_mcp_flex": 50.9,
+        "thumb_ip_flex": 36.7,
+        "middle_mcp_spread": -8.0,
+        "middle_mcp_flex": 5.7,
+        "middle_pip_flex": 84.9,
+        "middle_dip_flex": 68.6,
+    },
+    "slide 3": {
+        "thumb_cmc_spread": -7.8,
+        "thumb_cmc_flex": 35.0,
+        "thumb_mcp_flex": 50.7,
+        "thumb_ip_flex": 36.6,
+        "middle_mcp_spread": -8.0,
+        "middle_mcp_flex": 11.2,
+        "middle_pip_flex": 84.8,
+        "middle_dip_flex": 67.8,
+    },
+    "slide 4": {
+        "thumb_cmc_spread": -7.9,
+        "thumb_cmc_flex": 35.0,
+        "thumb_mcp_flex": 50.6,
+        "thumb_ip_flex": 36.5,
+        "middle_mcp_spread": -8.0,
+        "middle_mcp_flex": 17.0,
+        "middle_pip_flex": 84.3,
+        "middle_dip_flex": 66.8,
+    },
+    "lift off": {
+        "thumb_cmc_spread": -8.2,
+        "thumb_cmc_flex": 35.0,
+        "thumb_mcp_flex": 49.7,
+        "thumb_ip_flex": 38.0,
+        "middle_mcp_spread": 35.0,
+        "middle_mcp_flex": 42.7,
+        "middle_pip_flex": 100.0,
+        "middle_dip_flex": 53.6,
+    },
+    "over the overhang": {
+        "thumb_cmc_spread": -8.2,
+        "thumb_cmc_flex": 35.0,
+        "thumb_mcp_flex": 50.1,
+        "thumb_ip_flex": 36.0,
+        "middle_mcp_spread": 35.0,
+        "middle_mcp_flex": 55.3,
+        "middle_pip_flex": 89.3,
+        "middle_dip_flex": 51.7,
+    },
+    "pinch": {
+        "thumb_cmc_spread": -8.5,
+        "thumb_cmc_flex": 35.0,
+        "thumb_mcp_flex": 50.4,
+        "thumb_ip_flex": 33.7,
+        "middle_mcp_spread": 35.0,
+        "middle_mcp_flex": 49.6,
+        "middle_pip_flex": 82.2,
+        "middle_dip_flex": 61.4,
+    },
+    "lift 1": {
+        "thumb_cmc_spread": -12.3,
+        "thumb_cmc_flex": 35.0,
+        "thumb_mcp_flex": 42.8,
+        "thumb_ip_flex": 32.1,
+        "middle_mcp_spread": 35.0,
+        "middle_mcp_flex": 50.2,
+        "middle_pip_flex": 85.3,
+        "middle_dip_flex": 60.1,
+    },
+    "lift 2": {
+        "thumb_cmc_spread": -14.6,
+        "thumb_cmc_flex": 24.5,
+        "thumb_mcp_flex": 45.1,
+        "thumb_ip_flex": 31.1,
+        "middle_mcp_spread": -8.0,
+        "middle_mcp_flex": 46.5,
+        "middle_pip_flex": 84.9,
+        "middle_dip_flex": 62.5,
+    },
+    "lift 3": {
+        "thumb_cmc_spread": -6.2,
+        "thumb_cmc_flex": 16.2,
+        "thumb_mcp_flex": 58.4,
+        "thumb_ip_flex": 80.0,
+        "middle_mcp_spread": -8.0,
+        "middle_mcp_flex": 53.8,
+        "middle_pip_flex": 89.1,
+        "middle_dip_flex": 58.1,
+    },
+    "lift 4": {
+        "thumb_cmc_spread": 3.0,
+        "thumb_cmc_flex": 3.9,
+        "thumb_mcp_flex": 79.9,
+        "thumb_ip_flex": 80.0,
+        "middle_mcp_spread": -8.0,
+        "middle_mcp_flex": 90.0,
+        "middle_pip_flex": 90.4,
+        "middle_dip_flex": 60.5,
+    },
+}
+"""The script's hand shapes: thumb and middle glove channels [deg] set on calibration pose ``pinch_middle_far``,
+practised on the Res-GP hand (solved, per shape, for the glove angles whose Res-GP output puts the two tips where
+the operator wants them). Thumb: parked under the table's edge (tip 35 mm toward the wrist from the palm's finger
+line, 17 mm below the table top) until the pinch. Middle tip: ``above`` 28 mm over the card's far half; ``press``
+on the card; ``slide 1``-``slide 4`` drawn 40 mm toward the wrist; ``lift off`` and ``over the overhang`` up and
+back above the thumb; ``pinch`` down on the overhang 25 mm above the thumb; ``lift 1``-``lift 4`` thumb and
+middle raised 10-40 mm."""
+
+
+class CardTask(Task):
+    name = "card"
+    title = "Card: slide it over the table's edge, pinch it, lift it off"
+    mounting = "palm_down"
+    objects = ("card",)
+    settle_s = 0.5
+
+    def build_scene(self, spec: Any, hand: RobotHand, mount: Mounting) -> None:
+        table = spec.worldbody.add_body(
+            name="table", pos=[TABLE_EDGE_X_M + TABLE_HALF_SIZE_M[0], 0.0, TABLE_TOP_Z_M - TABLE_HALF_SIZE_M[2]]
+        )
+        add_box(table, TABLE_HALF_SIZE_M, friction=TABLE_FRICTION, rgba=(0.55, 0.45, 0.35, 1.0), name="table_top")
+        card = add_free_body(spec, "card", CARD_POSITION_M)
+        add_box(card, CARD_HALF_M, mass_kg=CARD_MASS_KG, friction=CARD_FRICTION, rgba=(0.2, 0.45, 0.8, 1.0), name="card_box")
+
+    def initial_q(self, hand: RobotHand) -> NDArray[np.float64]:
+        library = load_pose_library(hand=hand)
+        return hand.clip(np.asarray(library.pose("flat").robot_q_rad, dtype=np.float64))
+
+    def script(self) -> OperatorScript:
+        base = pose("pinch_middle_far")
+        shape = {name: _set(base, channels) for name, channels in SCRIPT_POSES_DEG.items()}
+        steps = [
+            (0.0, pose("flat"), "open hand"),
+            (2.0, shape["above"], "middle over the card, thumb under the table's edge"),
+            (1.0, shape["press"], "middle presses on the card"),
+            (0.8, shape["slide 1"], "slide the card toward the edge"),
+            (0.8, shape["slide 2"], "slide"),
+            (0.8, shape["slide 3"], "slide"),
+            (0.8, shape["slide 4"], "slide: the card overhangs the edge"),
+            (0.8, shape["lift off"], "middle lifts off"),
+            (1.2, shape["over the overhang"], "middle over the overhang, above the thumb"),
+            (1.0, shape["pinch"], "middle down on the overhang"),
+            (0.5, shape["pinch"], "squeeze"),
+            (0.8, shape["lift 1"], "lift"),
+            (0.8, shape["lift 2"], "lift"),
+            (0.8, shape["lift 3"], "lift"),
+            (0.8, shape["lift 4"], "lift"),
+            (2.0, shape["lift 4"], "hold"),
+        ]
+        pedal = [(9.9, "middle")]
+        notes = (
+            "Middle fingertip drags the card 40 mm toward the wrist until it overhangs the table's edge, thumb parked "
+            "under the overhang; middle moves above the thumb; middle pedal on (the constraint pinches the card "
+            "between the two tips); thumb and middle raised 40 mm; hold. Authored against Res-GP."
+        )
+        return OperatorScript.build(steps, pedal, notes=notes, tail_s=1.0)
+
+    def score(self, trace: TaskTrace) -> TaskScore:
+        t = np.asarray(trace.t, dtype=np.float64)
+        pose_t = np.asarray(trace.object_pose["card"], dtype=np.float64)
+        distance = table_distance_m(card_points_world_m(pose_t)).min(axis=1)
+        touching = distance <= TABLE_TOUCH_M
+        clear = distance >= CLEAR_M
+        pinch = pinched(trace)
+        final = t >= t[-1] - FINAL_WINDOW_S
+        motion_m = float(np.linalg.norm(pose_t[final, :3] - pose_t[final][-1, :3], axis=1).max())
+        still = motion_m <= HELD_MOTION_M
+        gap_mm = 1000 * float(distance[-1])
+
+        def since(ok: NDArray[np.bool_]) -> float:
+            start = 0 if ok.all() else int(len(ok) - np.argmin(ok[::-1]))
+            return float(t[min(start, len(t) - 1)])
+
+        if bool((pinch & clear)[final].all()) and still:
+            return TaskScore(1.0, since(pinch & clear), f"pinched and lifted off, {gap_mm:.0f} mm clear of the table")
+        if bool(pinch[final].all()) and bool(touching[final].any()):
+            return TaskScore(0.5, since(pinch), "pinched, but still touching the table")
+        if bool(clear[final].all()) and still:
+            return TaskScore(0.5, since(clear), f"off the table ({gap_mm:.0f} mm clear) but not held by a two-sided pinch")
+        return TaskScore(0.0, None, f"not picked up ({gap_mm:.0f} mm from the table at the end)")
+
+
+TASK = CardTask()
