@@ -184,10 +184,12 @@ def test_a_video_of_a_run_decodes_to_one_frame_per_interval(allegro: RobotHand, 
     strip = VideoRecorder(tmp_path / "run.png", fps=10, view="side", width=160, height=120)
     run = run_task(_Cube(), pipeline, observers=[video, strip])
     assert len(run.trace.t) == 300  # 1 s at 300 Hz
-    assert video.stride == 10 and len(video.frames) == 30 and video.frame_rate == 30
-    assert strip.stride == 30 and len(strip.frames) == 10
+    assert video.stride == 10 and len(video.times_s) == 30 and video.frame_rate == 30
+    assert strip.stride == 30 and len(strip.times_s) == 10
     assert video.times_s[:2] == pytest.approx([1 / 300, 11 / 300])  # the first tick, then every tenth
+    assert not video.frames  # states are kept during the run, drawn when the recorder closes
     assert video.close() == tmp_path / "run.mp4" and strip.close() == tmp_path / "run.png"
+    assert len(video.frames) == 30 and len(strip.frames) == 10
     frames = decode(tmp_path / "run.mp4")
     assert len(frames) == 30 and frames[0].shape == (120, 160, 3)
     # the fingers close: the last frame is not the first, and each decodes close to what was rendered
@@ -213,10 +215,11 @@ def test_long_runs_keep_a_bounded_number_of_frames(allegro: RobotHand, tmp_path:
         simulation.step(simulation.q)
         recorder(simulation, None)
     # 40 ticks at one frame a tick would be 40 frames; the recorder halves its rate whenever it passes 8
-    assert len(recorder.frames) <= 8 and recorder.stride == 8 and len(recorder.frames) == len(recorder.times_s)
+    assert len(recorder.times_s) <= 8 and recorder.stride == 8
     assert np.allclose(np.diff(recorder.times_s), 8 / 300)
     assert recorder.frame_rate == 300 / 8
     assert recorder.close() == tmp_path / "long.png"
+    assert len(recorder.frames) == len(recorder.times_s)
 
 
 def test_writes_are_atomic(allegro: RobotHand, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:

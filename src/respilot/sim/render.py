@@ -623,7 +623,8 @@ def _font(image_font: Any, size: int) -> Any:
 class VideoRecorder:
     """An observer for :func:`~respilot.sim.run.run_task` that films the run from one view.
 
-    Every ``round(control_rate / fps)`` control ticks (the first included) it renders a frame; at most
+    Every ``round(control_rate / fps)`` control ticks (the first included) it keeps the state (rendered when
+    the recorder is closed, so filming does not slow a live loop); at most
     ``max_frames`` are kept (when a long run would exceed them every second frame is dropped and the
     capture interval doubles, so the video keeps real time at half the frame rate). :meth:`close` writes
     an MP4 (PyAV: H.264 ``libx264`` if the build has it, else MPEG-4 Part 2; yuv420p, even dimensions)
@@ -668,6 +669,8 @@ class VideoRecorder:
         self.control_rate_hz: float | None = None
         self._tick = 0
         self._renderer: HandRenderer | None = None
+        self._model: Any = None
+        self._states: list[Any] = []
         self._closed = False
 
     def __call__(self, simulation: Any, command: Any) -> None:
@@ -677,6 +680,7 @@ class VideoRecorder:
         if self._renderer is None:
             self.control_rate_hz = float(simulation.params.control_rate_hz)
             self.stride = max(1, round(self.control_rate_hz / self.fps))
+            self._model = simulation.model
             self._renderer = HandRenderer(
                 simulation.model,
                 self.width,
@@ -686,12 +690,26 @@ class VideoRecorder:
             )
         assert self.stride is not None
         if self._tick % self.stride == 0:
-            self.frames.append(self._renderer.render(simulation.data, self.view))
+            # only the state is kept here (cheap: a live loop is not slowed); frames are drawn in close()
+            self._states.append(simulation.data.qpos.copy())
             self.times_s.append(float(simulation.data.time))
-            if len(self.frames) > self.max_frames:
-                self.frames, self.times_s = self.frames[::2], self.times_s[::2]
+            if len(self._states) > self.max_frames:
+                self._states, self.times_s = self._states[::2], self.times_s[::2]
                 self.stride *= 2
         self._tick += 1
+
+    def _draw(self) -> None:
+        """Render the kept states (once), then free the renderer."""
+        if self._renderer is None or not self._states:
+            return
+        mujoco = _mujoco()
+        model = self._model
+        data = mujoco.MjData(model)
+        for qpos in self._states:
+            data.qpos[:] = qpos
+            mujoco.mj_forward(model, data)
+            self.frames.append(self._renderer.render(data, self.view))
+        self._states = []
 
     @property
     def frame_rate(self) -> fractions.Fraction:
@@ -706,6 +724,7 @@ class VideoRecorder:
         With PyAV missing a ``.mp4`` path becomes the same name with ``.png`` (a strip).
         """
         if self._renderer is not None:
+            self._draw()
             self._renderer.close()
             self._renderer = None
         self._closed = True
