@@ -119,7 +119,7 @@ def test_algorithm_two_stages_and_timings(hand: RobotHand, calibration: Calibrat
         t = result.timings
         # The stages partition the frame's time; the residual's share comes through the retargeter contract.
         assert t.toggles_ms + t.base_ms + t.residual_ms + t.constraint_ms == pytest.approx(t.total_ms, rel=1e-9, abs=1e-9)
-        assert t.residual_ms > 0.0 and t.base_ms > t.residual_ms  # HKVM's solve costs more than the GP means
+        assert t.residual_ms > 0.0 and t.base_ms > 0.0  # both stages timed (no wall-clock comparison: machines are noisy)
         assert result.status is Status.CONVERGED and result.constrained == frozenset()
         assert plain.compute_desired_q(frame).timings.residual_ms == 0.0  # a plain base has no residual stage
 

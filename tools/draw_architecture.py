@@ -19,9 +19,10 @@ EDGE = "#4a5a6a"
 
 # (label, detail, x, y, width, colour); y grows upward, one layer per row
 LAYERS = [
-    ("cli/", "one module per command: retarget, calibrate, teleop, evaluate, demo, bench", 0.5, 9.0, 9.0, ABOVE),
-    ("evaluation/", "operators, sweep, workspace metric, tables, figures", 0.5, 7.9, 4.4, ABOVE),
-    ("bench/", "retargeting, pipeline and loop benchmarks", 5.0, 7.9, 4.5, ABOVE),
+    ("cli/", "one module per command: retarget, calibrate, teleop (--sim), evaluate, demo, bench", 0.5, 9.0, 9.0, ABOVE),
+    ("evaluation/", "workspace + tasks, tables, figures", 0.5, 7.9, 2.9, ABOVE),
+    ("sim/", "MuJoCo hand, PD, task scenes,\nscripts, rendering (-> sink)", 3.5, 7.9, 3.0, ABOVE),
+    ("bench/", "retargeting, pipeline,\nloop and sim benchmarks", 6.6, 7.9, 2.9, ABOVE),
     ("factory.py", "settings (+ a calibration) -> a retargeter or a pipeline: the one factory", 0.5, 6.8, 9.0, ABOVE),
     ("calibration/", "pose library, base labels, datasets, GP fit, the calibration file", 0.5, 5.7, 9.0, ABOVE),
     ("pipeline/", "Algorithm 2, retargeting worker, control loop, controller + filter, sinks", 0.5, 4.6, 9.0, CORE),
@@ -48,7 +49,7 @@ PATH = [
     ("constraints", "R_c from pedals,\nd = 1 cm"),
     ("worker", "own thread,\nnewest frame wins"),
     ("controller", "300 Hz filter,\nstale hold, limits"),
-    ("sink", "robot, sim,\nrecording"),
+    ("sink", "robot, simulated\nhand, recording"),
 ]
 
 

@@ -46,9 +46,6 @@ class TaskOutcome:
     video: str
 
 
-_CALIBRATION: dict[str, Any] = {}
-
-
 def run_one(task_name: str, method: str, out: str, video: str) -> TaskOutcome:
     """One task with one method (in a worker process or this one); ``video`` is 'mp4', 'png' or ''."""
     from respilot.hands.robot import RobotHand
@@ -57,11 +54,9 @@ def run_one(task_name: str, method: str, out: str, video: str) -> TaskOutcome:
     from respilot.sim.tasks import get_task
 
     hand = RobotHand.load()
-    if "calibration" not in _CALIBRATION:
-        _CALIBRATION["calibration"] = task_calibration(hand)
     task = get_task(task_name)
     base = "resgp" if method.startswith("resgp") else method
-    pipeline = task_pipeline(base, hand, _CALIBRATION["calibration"])
+    pipeline = task_pipeline(base, hand, task_calibration(hand))  # the calibration is fitted once per process
     observers: list[Any] = []
     path = ""
     if video:

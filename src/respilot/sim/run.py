@@ -70,12 +70,18 @@ def task_calibration(hand: RobotHand, operator: SyntheticOperator | None = None)
     from respilot.config.load import load_config
 
     operator = operator if operator is not None else default_operator()
-    library = load_pose_library(hand=hand)
-    samples = operator.calibrate(library)
-    settings = without_deadlines(load_config("resgp"))
-    return calibrate(
-        samples, hand, library, operator={"name": operator.name, "synthetic": True}, settings=settings, direct_gp=False
-    )
+    key = (hand.name, str(hand.description.urdf_path), operator)
+    if key not in _CALIBRATIONS:  # deterministic, so fitted once per process
+        library = load_pose_library(hand=hand)
+        samples = operator.calibrate(library)
+        settings = without_deadlines(load_config("resgp"))
+        _CALIBRATIONS[key] = calibrate(
+            samples, hand, library, operator={"name": operator.name, "synthetic": True}, settings=settings, direct_gp=False
+        )
+    return _CALIBRATIONS[key]
+
+
+_CALIBRATIONS: dict[tuple[str, str, SyntheticOperator], Calibration] = {}
 
 
 def task_pipeline(method: str, hand: RobotHand, calibration: Calibration | None) -> Pipeline:
