@@ -12,11 +12,11 @@ from respilot.sim.run import build_task_simulation, run_task, task_calibration, 
 from respilot.sim.sink import TaskTrace
 from respilot.sim.tasks import get_task
 from respilot.sim.tasks.rot_h import TASK, lowest_corner_z_m
-from respilot.sim.tasks.rot_v import CUBE_HALF_SIZE_M, CUBE_REST_Z_M, PALM_FACE_Z_M
+from respilot.sim.tasks.rot_v import CUBE_HALF_SIZE_M, CUBE_REST_Z_M, PALM_FACE_Z_M, cube_motion
 
 RATE_HZ = 300.0
 MEASURED_RESGP_SCORE = 0.0
-"""What the scripted Res-GP run scores (the cube ends on its side, turned 90 deg: see docs/tasks/rot_h.md)."""
+"""What the scripted Res-GP run scores (the cube is lifted, turned 90 deg and put down on its side: see docs/tasks/rot_h.md)."""
 
 
 def quat_axis(axis: tuple[float, float, float], angle_rad: np.ndarray) -> np.ndarray:
@@ -112,3 +112,7 @@ def test_scripted_resgp_run_scores_as_measured(resgp_run) -> None:  # type: igno
     assert resgp_run.trace.constrained.any()
     assert resgp_run.score.score == MEASURED_RESGP_SCORE
     assert TASK.score(resgp_run.trace) == resgp_run.score
+    poses = resgp_run.trace.object_pose["cube"]
+    assert "lifted clear" in resgp_run.score.reason  # the pinch lifts the cube off the palm
+    tilt_deg = np.rad2deg(cube_motion(resgp_run.trace.t, poses)["tilt_rad"][-1])
+    assert 80.0 < tilt_deg < 100.0  # half of the flip: the cube lands on a side face

@@ -14,8 +14,8 @@ from respilot.sim.tasks import get_task
 from respilot.sim.tasks.rot_v import CUBE_MASS_KG, CUBE_REST_Z_M, TASK, cube_motion
 
 RATE_HZ = 300.0
-MEASURED_RESGP_SCORE = 0.0
-"""What the scripted Res-GP run scores (the cube turns about 59 deg: see docs/tasks/rot_v.md)."""
+MEASURED_RESGP_SCORE = 1.0
+"""What the scripted Res-GP run scores (the cube turns about 81 deg, tilting at most about 15: see docs/tasks/rot_v.md)."""
 
 
 def quat_z(angle_rad: np.ndarray) -> np.ndarray:
@@ -106,10 +106,11 @@ def resgp_run(allegro: RobotHand):  # type: ignore[no-untyped-def]
 
 
 def test_scripted_resgp_run_scores_as_measured(resgp_run) -> None:  # type: ignore[no-untyped-def]
-    assert TASK.script().fingers_used() == ("ring",)  # the operator uses a constraint
+    assert TASK.script().fingers_used() == ("index",)  # the operator uses a constraint
     assert resgp_run.trace.error == ""
     assert resgp_run.trace.constrained.any()
     assert resgp_run.score.score == MEASURED_RESGP_SCORE
     assert TASK.score(resgp_run.trace) == resgp_run.score  # the detector is a function of the trace
     yaw_deg = np.rad2deg(cube_motion(resgp_run.trace.t, resgp_run.trace.object_pose["cube"])["yaw_rad"][-1])
-    assert -70.0 < yaw_deg < -45.0  # the cube turns clockwise, short of 90 deg
+    assert -95.0 < yaw_deg < -70.0  # the cube turns clockwise, within the 90 +- 20 deg the detector asks
+    assert resgp_run.score.time_s is not None and 5.0 < resgp_run.score.time_s < TASK.script().duration_s

@@ -89,7 +89,11 @@ def run_sim(
     for error in run.stats.errors:
         print(f"warning: {error}", file=sys.stderr)
     print(f"wrote {args.out}" + (f" and {args.video}" if args.video is not None else ""))
-    return 0 if not run.trace.error else 1
+    if run.trace.error:
+        stopped = f"respilot teleop: error: {run.trace.error}; the run stopped there ({args.out} holds it up to then)"
+        print(stopped, file=sys.stderr)
+        return 1
+    return 0
 
 
 class _PassiveViewer:

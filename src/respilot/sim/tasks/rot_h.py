@@ -24,14 +24,27 @@ Detector (:meth:`RotHTask.score`), from the cube's recorded pose:
   cube was lifted clear of the palm (a cube tumbled over twice also ends flipped); the reason says
   whether it was (lowest corner more than 5 mm above the palm at some tick).
 
-Script (:meth:`RotHTask.script`). Made by trial with Res-GP, watching rendered frames and the cube's
-pose: the ring finger curls beside the cube and the thumb comes against the cube's thumb-side face; the
-ring finger's constraint (pedal) squeezes the cube between the ring tip and the thumb (a pinch across
-the cube); the operator raises the thumb to lift the cube off the palm and curls the middle finger
-against the cube's finger-side face below the pinch to turn it about the pinch axis, then lowers it and
-lets go (pedal again). What it does with Res-GP: the pinch holds the cube tipped about 60 deg on its
-ring-side edge rather than lifting it, the middle finger does not reach it, and on release the cube
-falls onto its side (turned 90 deg, score 0). The script was not adjusted for any baseline.
+Script (:meth:`RotHTask.script`). Made by practice with Res-GP: trial runs over the ring finger's
+posture, the lift, the middle finger's push and the timing, watching rendered frames, then the most
+repeatable variant kept (rounded poses; it does the same with every step 10 % faster). What it does is
+half of the task:
+
+1. the ring finger curls beside the cube's ring-side face and the thumb comes low from the index side
+   against its thumb-side face; the ring finger's constraint (pedal at 2.3 s) squeezes the cube between
+   the ring tip and the thumb, a pinch across the cube's finger-side upper part;
+2. the thumb rises toward ``thumb_up`` and the ring finger flexes further: the pinch lifts the cube
+   clear of the palm (its lowest corner about 3 cm up);
+3. the middle finger curls under the hanging cube and pushes its lower finger-side edge toward the
+   wrist: the held cube tilts 30-40 deg;
+4. the hand lowers, the pedal releases the pinch (8.95 s) and the hand opens: the cube falls over onto
+   its ring-side face (its top now faces the ring side), turned 90 deg about a horizontal axis along
+   the palm with about 8 deg of yaw, 3-4 cm toward the wrist from where it started.
+
+Repeating the half-step does not finish the flip: the cube now lies toward the wrist, where the thumb
+(which reaches at most about 5 cm from the finger bases at the cube's height) and the curled fingers
+cannot pinch or push it; practice runs that re-grasped it there, dragged it back with fingertips on its
+top, or tipped it over its finger-side edge left it on its side or dropped it off the palm. Res-GP
+scores 0. The script was not adjusted for any baseline.
 """
 
 from __future__ import annotations
@@ -78,30 +91,38 @@ class RotHTask(Task):
         add_cube(spec)
 
     def script(self) -> OperatorScript:
-        ring_ready = {"ring_mcp_spread": 20.0, "ring_mcp_flex": 45.0, "ring_pip_flex": 60.0, "ring_dip_flex": 30.0}
-        ring_side = {"ring_mcp_spread": 20.0, "ring_mcp_flex": 75.0, "ring_pip_flex": 85.0, "ring_dip_flex": 45.0}
-        middle_curl = {"middle_mcp_flex": 80.0, "middle_pip_flex": 95.0, "middle_dip_flex": 60.0}
-        beside = pose("thumb_index_side", **ring_side)
-        against = blend(beside, pose("thumb_palm_base", **ring_side), 0.45)
-        raised = blend(against, pose("thumb_up", **ring_side), 0.35)
-        turned = blend(against, pose("thumb_up", **ring_side, **middle_curl), 0.35)
+        ring_beside = {"ring_mcp_spread": 11.0, "ring_mcp_flex": 59.0, "ring_pip_flex": 98.0, "ring_dip_flex": 80.0}
+        ring_raised = {**ring_beside, "ring_mcp_flex": 81.0}
+        middle_ready = {"middle_mcp_spread": 20.0, "middle_mcp_flex": 36.0, "middle_pip_flex": 100.0, "middle_dip_flex": 61.0}
+        middle_push = {"middle_mcp_spread": 2.0, "middle_mcp_flex": 55.2, "middle_pip_flex": 100.0, "middle_dip_flex": 45.6}
+
+        def thumb_low(**fingers: float) -> Any:
+            """The thumb low at the cube's thumb-side face, from the index side."""
+            return pose("thumb_index_side", thumb_cmc_spread=-15.0, thumb_mcp_flex=65.0, thumb_ip_flex=80.0, **fingers)
+
+        def thumb_raised(**fingers: float) -> Any:
+            return blend(thumb_low(**fingers), pose("thumb_up", **fingers), 0.65)
+
+        lowered = thumb_low(**ring_beside, **middle_push)
         return OperatorScript.build(
             [
                 (0.0, pose("flat"), "open hand"),
-                (1.0, pose("thumb_out", **ring_ready), "thumb out, ring finger ready"),
-                (1.0, pose("thumb_index_side", **ring_ready), "thumb low beside the cube"),
-                (1.5, beside, "ring finger beside the cube"),
-                (1.0, against, "thumb against the cube's side"),
-                (1.0, against, "pinch on (pedal)"),
-                (1.5, raised, "lift"),
-                (2.0, turned, "middle finger turns the cube about the pinch"),
-                (1.5, against, "lower"),
-                (1.0, pose("thumb_out", **ring_ready), "let go"),
+                (1.0, pose("thumb_out", **ring_beside), "ring finger beside the cube"),
+                (1.0, thumb_low(**ring_beside), "thumb against the cube's thumb-side face"),
+                (1.0, thumb_low(**ring_beside), "pinch (ring pedal)"),
+                (1.5, thumb_raised(**ring_raised), "lift the cube clear of the palm"),
+                (1.0, thumb_raised(**ring_raised, **middle_ready), "middle finger under the cube"),
+                (0.8, thumb_raised(**ring_raised, **middle_push), "middle finger pushes the lower edge: the cube tilts"),
+                (1.95, lowered, "lower"),
+                (0.7, lowered, "hold; release the pinch (pedal)"),
+                (0.8, pose("flat"), "open the hand: the cube falls onto its ring-side face"),
+                (0.5, pose("flat"), "open"),
             ],
-            [(5.0, "ring"), (11.5, "ring")],
+            [(2.3, "ring"), (8.95, "ring")],
             notes=(
-                "Thumb-ring pinch across the cube (the ring finger's constraint), lifted by raising the thumb, "
-                "turned about the pinch axis by the middle finger, lowered and released."
+                "Thumb-ring pinch across the cube (the ring finger's constraint), lifted by raising the thumb and the ring "
+                "finger, tilted in the pinch by the middle finger pushing its lower edge, lowered and released: the cube "
+                "falls onto its side, half of the flip."
             ),
             tail_s=1.5,
         )

@@ -31,17 +31,26 @@ Detector (:meth:`RotVTask.score`), from the cube's recorded pose:
   0.5 if the final state is reached but the cube was tilted further on the way (rotation about an
   unwanted axis); 0 if the cube left the palm or the yaw is not reached.
 
-Script (:meth:`RotVTask.script`). Made by trial the way an operator practises it, with Res-GP, watching
-rendered frames and the cube's yaw: the ring finger curls (spread toward the cube) to stand as a post at
-the cube's finger-side corner on the ring side; the thumb comes from the index side low over the palm
-(``thumb_index_side`` toward ``thumb_palm_base``) and pushes the cube's thumb-side face near its
-finger-side end, so the cube turns clockwise about the ring post (about 40 deg per stroke, the cube
-drifting toward the wrist). The thumb goes back and pushes a second time with the ring finger's
-fingertip constraint on (pedal at 8 s, off at 11 s): the ring tip is pulled toward the thumb, so the
-cube is squeezed between them while it turns, and a third time the same way (pedal at 12.5 s, off at
-15.5 s). Each stroke turns the cube less than the one before (about 40, 14 and 5 deg for Res-GP) because
-the cube drifts toward the wrist, out of the thumb's best reach. The script was not adjusted for any
-baseline.
+Script (:meth:`RotVTask.script`). Made by practice with Res-GP, the way an operator tries a task again
+and again: a few hundred short trial runs over finger postures and thumb paths (from the Res-GP images
+of the glove's thumb range), then the best two-stroke gait kept, checked on rendered frames and its
+timing checked for robustness (it still scores with every step 10 % faster or slower). What it does:
+
+1. the index and middle fingers curl over the cube's finger-side top edge (a fence that keeps it from
+   drifting toward the wrist) and the ring finger curls beside its ring-side face; the thumb comes
+   low from the index side (``thumb_index_side`` with the thumb spread and flexed further) and sweeps
+   to the palm base (``thumb_palm_base`` with less CMC flexion), pushing the cube's thumb-side face at
+   its finger end: the cube turns clockwise seen from above, about 55 deg for Res-GP;
+2. the operator pinches the index finger toward the thumb (index pedal, 4.5-5.5 s) while the thumb
+   finishes the stroke, holding the turned cube's corner, then takes the thumb back;
+3. the ring finger re-curls (spread toward the cube, MCP less and PIP more flexed) while the fence
+   relaxes: the ring tip, on the cube's ring-side face, drags it toward the fingers and the cube turns
+   on to about 80 deg, square with the palm again;
+4. the hand opens and the cube rests on the palm.
+
+The index constraint is not what turns the cube (the same script without the pedal also turns it by
+about 84 deg); it is used once, as the paper asks of runs with constraints. The script was not adjusted
+for any baseline.
 """
 
 from __future__ import annotations
@@ -53,7 +62,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from respilot.hands.robot import RobotHand
 from respilot.sim.hand_model import Mounting
-from respilot.sim.script import OperatorScript, blend, pose
+from respilot.sim.script import OperatorScript, pose
 from respilot.sim.sink import TaskTrace
 from respilot.sim.tasks.base import Task, TaskScore, add_box, add_free_body, quat_rotate
 
@@ -192,33 +201,40 @@ class RotVTask(Task):
         add_cube(spec)
 
     def script(self) -> OperatorScript:
-        ring_ready = {"ring_mcp_spread": 20.0, "ring_mcp_flex": 45.0, "ring_pip_flex": 60.0, "ring_dip_flex": 30.0}
-        ring_post = {"ring_mcp_spread": 20.0, "ring_mcp_flex": 80.0, "ring_pip_flex": 90.0, "ring_dip_flex": 50.0}
-        beside = pose("thumb_index_side", **ring_post)
-        pushed = pose("thumb_palm_base", **ring_post)
+        fence = {
+            "index_mcp_flex": 51.0,
+            "index_pip_flex": 90.0,
+            "index_dip_flex": 60.0,
+            "middle_mcp_flex": 51.0,
+            "middle_pip_flex": 90.0,
+            "middle_dip_flex": 60.0,
+        }
+        ring_beside = {"ring_mcp_spread": -10.0, "ring_mcp_flex": 79.0, "ring_pip_flex": 66.0, "ring_dip_flex": 63.0}
+        first = {**fence, **ring_beside}
+        relaxed = {**fence, "index_mcp_flex": 39.0, "middle_mcp_flex": 39.0}
+        ring_drag = {"ring_mcp_spread": 4.0, "ring_mcp_flex": 54.0, "ring_pip_flex": 95.0, "ring_dip_flex": 59.0}
+        second = {**relaxed, **ring_drag}
+        # the thumb low at the cube's thumb-side face (finger end), then swept to the palm base
+        meet = pose("thumb_index_side", thumb_cmc_spread=-15.0, thumb_mcp_flex=65.0, thumb_ip_flex=80.0, **first)
+        swept = pose("thumb_palm_base", thumb_cmc_flex=5.0, **first)
         return OperatorScript.build(
             [
                 (0.0, pose("flat"), "open hand"),
-                (1.0, pose("thumb_out", **ring_ready), "thumb out, ring finger ready"),
-                (1.0, pose("thumb_index_side", **ring_ready), "thumb low beside the cube"),
-                (1.5, blend(beside, pushed, 0.6), "ring post; thumb meets the cube's side"),
-                (1.5, pushed, "thumb pushes: the cube turns about the ring post"),
-                (0.5, pushed, "hold"),
-                (1.0, beside, "thumb back beside the cube"),
-                (1.5, blend(beside, pushed, 0.7), "second push, ring pinched toward the thumb"),
-                (1.5, pushed, "second push on"),
-                (0.5, pushed, "hold"),
-                (1.0, beside, "thumb back again"),
-                (1.5, blend(beside, pushed, 0.7), "third push, ring pinched toward the thumb"),
-                (1.5, pushed, "third push on"),
-                (0.5, pushed, "hold"),
-                (1.0, pose("thumb_out", **ring_ready), "let go"),
+                (1.0, pose("thumb_out", **first), "fence over the cube's finger-side edge, ring finger beside it"),
+                (1.0, meet, "thumb low at the cube's thumb-side face"),
+                (2.0, swept, "thumb sweeps to the palm base: the cube turns about 55 deg"),
+                (0.5, swept, "hold (index pinched toward the thumb)"),
+                (1.0, pose("thumb_out", **first), "thumb back"),
+                (1.0, pose("thumb_out", **second), "ring finger re-curls and drags the cube on to about 80 deg"),
+                (1.0, pose("thumb_out", **second), "hold"),
+                (1.5, pose("thumb_out"), "open the hand"),
             ],
-            [(8.0, "ring"), (11.0, "ring"), (12.5, "ring"), (15.5, "ring")],
+            [(4.5, "index"), (5.5, "index")],
             notes=(
-                "Ring finger curled as a post at the cube's finger-side corner, thumb pushing the cube's thumb-side face "
-                "from the index side (three strokes); the ring finger's constraint (pedal) squeezes the cube toward the "
-                "thumb during the second and third strokes."
+                "Index and middle fingers curled over the cube's finger-side edge as a fence, ring finger beside it; the "
+                "thumb sweeps from the index side to the palm base pushing the cube's thumb-side face (about 55 deg), the "
+                "index constraint (pedal) holds the turned corner at the end of the stroke; then the ring finger re-curls "
+                "and drags the cube on to about 80 deg."
             ),
             tail_s=1.5,
         )
