@@ -207,3 +207,21 @@ def test_rotation_helpers() -> None:
     quarter_z = np.array([np.cos(np.pi / 4), 0.0, 0.0, np.sin(np.pi / 4)])
     assert quat_angle_rad(quarter_z, quarter_z) == pytest.approx(0.0, abs=1e-7)
     assert quat_angle_rad(np.array([1.0, 0, 0, 0]), quarter_z) == pytest.approx(np.pi / 2)
+
+
+def test_a_pipeline_reused_for_a_second_run_starts_afresh(allegro: RobotHand) -> None:
+    from respilot.constraints import ConstraintProjector
+    from respilot.glove import HUMAN_RANGE_RAD
+    from respilot.io.toggles import ConstraintToggles
+    from respilot.retarget.joint import JointRetargeter
+
+    class Pinching(_Still):
+        def script(self) -> OperatorScript:
+            return OperatorScript.build([(0.0, pose("flat"), "open")], pedal=[(0.5, "index")], tail_s=1.0)
+
+    toggles = ConstraintToggles(("index", "middle", "ring"))
+    pipeline = Pipeline(JointRetargeter(allegro, HUMAN_RANGE_RAD), ConstraintProjector(allegro), toggles)
+    first, second = run_task(Pinching(), pipeline), run_task(Pinching(), pipeline)
+    for run in (first, second):  # the press turns the index constraint on in both runs, not off in the second
+        on = run.trace.constrained[:, 0]
+        assert not on[run.trace.t < 0.49].any() and on[run.trace.t > 0.52].all()

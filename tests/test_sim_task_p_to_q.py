@@ -7,27 +7,28 @@ import pytest
 
 pytest.importorskip("mujoco")
 
+from respilot.calibration.model import Calibration
 from respilot.hands.robot import RobotHand
-from respilot.sim.run import build_task_simulation, run_task, task_calibration, task_pipeline
+from respilot.sim.run import TaskRun, build_task_simulation, run_task, task_calibration, task_pipeline
 from respilot.sim.sink import TaskTrace
 from respilot.sim.tasks import get_task
-from respilot.sim.tasks.p_to_q import (
+from respilot.sim.tasks.p_to_q import PALM_FACE_Z_M, TASK, PToQTask, quadpod_state
+from respilot.sim.tasks.screwdriver import (
     COM_OFFSET_M,
     HANDLE_INSCRIBED_RADIUS_M,
     HANDLE_LENGTH_M,
-    PALM_FACE_Z_M,
     SCREWDRIVER_MASS_KG,
-    TASK,
     TIP_RADIUS_M,
     lowest_point_m,
-    quadpod_state,
     quat_z_to,
     surface_gap_m,
 )
 
 RATE_HZ = 300.0
-MEASURED_RESGP_SCORE = 0.0
-"""What the scripted Res-GP run scores (three of the four tips on the screwdriver: see docs/tasks/p_to_q.md)."""
+MEASURED_RESGP_SCORE = 1.0
+"""What the scripted Res-GP run scores (see docs/tasks/p_to_q.md)."""
+MEASURED_RESGP_TIME_S = 14.24
+"""When its quadpod was first held upright and off the palm to the end [s]."""
 
 
 def make_trace(
@@ -77,7 +78,7 @@ def _single(pose: np.ndarray) -> TaskTrace:
     return trace
 
 
-def test_scene_compiles_and_the_screwdriver_rests_on_the_palm(allegro: RobotHand) -> None:
+def test_scene_compiles_and_the_screwdriver_rests_on_the_hand(allegro: RobotHand) -> None:
     sim = build_task_simulation(TASK, allegro)
     body = sim.model.body("screwdriver")
     assert body.mass[0] == pytest.approx(SCREWDRIVER_MASS_KG)
@@ -88,7 +89,10 @@ def test_scene_compiles_and_the_screwdriver_rests_on_the_palm(allegro: RobotHand
     assert np.rad2deg(quadpod_state(_single(pose0))["tilt_rad"][0]) == pytest.approx(90.0, abs=5.0)  # lying down
     model = sim.model
     touching = {model.body(model.geom_bodyid[g]).name for c in sim.data.contact[: sim.data.ncon] for g in (c.geom1, c.geom2)}
-    assert {"screwdriver", allegro.description.palm_frame} <= touching  # on the palm (and the middle finger)
+    middle = {model.body(model.jnt_bodyid[model.joint(j).id]).name for j in allegro.joint_names[allegro.fingers["middle"]]}
+    assert touching - {"screwdriver"} <= middle and len(touching) > 2  # on the middle finger's knuckle and first links
+    butt_x = before.position_m[0] + HANDLE_LENGTH_M  # the axis points along the fingers (-x)
+    assert abs(butt_x) < 0.003 and abs(before.position_m[1]) < 1e-3  # the butt at the palm's finger edge, on the middle finger
     assert -0.004 < lowest_point_m(pose0)[0, 2] - PALM_FACE_Z_M < 0.001
     q0 = TASK.initial_q(allegro)
     for _ in range(60):
@@ -105,6 +109,9 @@ def test_geometry_helpers_measure_the_hull() -> None:
     points = np.array([above])
     assert surface_gap_m(pose0, points)[0] == pytest.approx([0.004, 0.002], abs=1e-9)
     assert lowest_point_m(pose0)[0, 2] == pytest.approx(0.5 - HANDLE_INSCRIBED_RADIUS_M)  # a flat faces down
+    # the handle's ends are flat: 10 mm past the butt on the axis is 10 mm away, and the chamfer is measured as it is
+    beyond = np.array([[[-HANDLE_LENGTH_M - 0.01, 0.0, 0.5], [-HANDLE_LENGTH_M + 0.006, 0.0, 0.5 + HANDLE_INSCRIBED_RADIUS_M]]])
+    assert surface_gap_m(pose0, beyond)[0] == pytest.approx([0.01, 0.0], abs=1e-9)
 
 
 def test_detector_success_half_and_failures() -> None:
@@ -130,20 +137,32 @@ def test_detector_success_half_and_failures() -> None:
 
 
 @pytest.fixture(scope="module")
-def resgp_run(allegro: RobotHand):  # type: ignore[no-untyped-def]
-    calibration = task_calibration(allegro)
+def calibration(allegro: RobotHand) -> Calibration:
+    return task_calibration(allegro)
+
+
+@pytest.fixture(scope="module")
+def resgp_run(allegro: RobotHand, calibration: Calibration) -> TaskRun:
     return run_task(get_task("p_to_q"), task_pipeline("resgp", allegro, calibration), method="resgp")
 
 
-def test_scripted_resgp_run_scores_as_measured(resgp_run) -> None:  # type: ignore[no-untyped-def]
+def test_scripted_resgp_run_scores_as_measured(resgp_run: TaskRun) -> None:
     assert TASK.script().fingers_used() == ("index", "middle", "ring")  # the operator uses the constraints
     assert resgp_run.trace.error == ""
     assert resgp_run.trace.constrained.any()
     assert resgp_run.score.score == MEASURED_RESGP_SCORE, resgp_run.score.reason
+    assert resgp_run.score.time_s == pytest.approx(MEASURED_RESGP_TIME_S, abs=0.01)
     assert TASK.score(resgp_run.trace) == resgp_run.score  # the detector is a function of the trace
     state = quadpod_state(resgp_run.trace)
     assert np.rad2deg(state["tilt_rad"][0]) > 80.0  # it started lying down
-    assert np.rad2deg(state["tilt_rad"][-1]) < 30.0  # and ends standing against the fingers
-    assert state["palm_supports"][-1]  # on its butt
-    touching = state["gaps_m"][-1] <= 0.003
-    assert touching[0] and touching[2] and touching[3] and not touching[1]  # thumb, middle, ring on it; the index off
+    assert np.rad2deg(state["tilt_rad"][-1]) < 30.0  # and ends upright
+    assert state["quadpod"][-1] and not state["palm_supports"][-1]
+    assert state["clearance_m"][-1] > 0.01  # lifted well clear of the palm, not just past the 2 mm tolerance
+
+
+@pytest.mark.parametrize("offset_m", [(0.003, 0.0), (0.0, -0.003)])
+def test_the_result_does_not_hang_on_the_exact_start(
+    allegro: RobotHand, calibration: Calibration, offset_m: tuple[float, float]
+) -> None:
+    run = run_task(PToQTask(offset_m), task_pipeline("resgp", allegro, calibration), method="resgp")
+    assert run.score.score == MEASURED_RESGP_SCORE, run.score.reason

@@ -110,8 +110,14 @@ class ConstraintToggles:
         initial = tuple(initial)
         for finger in initial:
             self._check(finger)
-        self._active = frozenset(initial)
+        self._initial = frozenset(initial)
+        self._active = self._initial
         self._history: list[tuple[ToggleEvent, frozenset[str]]] = []
+
+    def reset(self) -> None:
+        """Back to the fingers constrained at the start, with no history."""
+        self._active = self._initial
+        self._history = []
 
     def _check(self, finger: str) -> None:
         if finger not in self.fingers:

@@ -91,8 +91,10 @@ class Pipeline:
         return self._safe_q.copy()
 
     def reset(self) -> None:
+        """Back to the start: the retargeter's and projector's warm starts, R_c as it was at the start, q = rest."""
         self.retargeter.reset()
         self.projector.reset()
+        self.toggles.reset()
         self._safe_q = self.hand.clip(np.zeros(self.hand.n_joints))
 
     def compute_desired_q(self, frame: HandFrame, toggle_events: Iterable[ToggleEvent] = ()) -> PipelineResult:

@@ -175,6 +175,7 @@ def run_task(
     params = params if params is not None else SimParameters()
     if isinstance(pipeline, Pipeline):
         hand = pipeline.hand
+        pipeline.reset()  # a pipeline used for an earlier run starts afresh (warm starts, R_c)
     elif hand is None:
         raise ValueError("run_task needs the hand when given a worker instead of a pipeline")
     simulation = build_task_simulation(task, hand, params)

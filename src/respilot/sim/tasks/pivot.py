@@ -11,7 +11,7 @@ grasp, more than the mounting leaves above a table top at z = 0, and a support u
 screwdriver is in the way of its swing (it rotates down through the space it lay in). So the run starts
 with the screwdriver already held horizontally, as the paper's operator holds it before loosening:
 
-- the screwdriver is the one of ``p_to_q`` (:func:`~respilot.sim.tasks.p_to_q.add_screwdriver`: a 100 mm
+- the screwdriver is the one P-to-Q uses (:func:`~respilot.sim.tasks.screwdriver.add_screwdriver`: a 100 mm
   hexagonal handle, 30 mm across corners and 26 mm across flats, 60 g; a 6 mm x 100 mm steel shaft, 22 g;
   82 g in all; friction 0.5 for the handle and 0.4 for the shaft, the fingertips' 1.0 on contact),
   lying along world -y (shaft toward the ring side), its axis at x = 15 mm, z = 35 mm, the butt at
@@ -29,7 +29,7 @@ Detector (:meth:`PivotTask.score`), from the screwdriver's pose and the fingerti
 
 - pointing down: the axis (handle to tip) within 25 deg of world down (:data:`DOWN_TOLERANCE_RAD`);
 - held: the thumb and at least one other fingertip within 3 mm of the screwdriver
-  (:data:`~respilot.sim.tasks.p_to_q.CONTACT_TOLERANCE_M`), and its centre of mass slower than 2 cm/s;
+  (:data:`~respilot.sim.tasks.screwdriver.CONTACT_TOLERANCE_M`), and its centre of mass slower than 2 cm/s;
 - the final state is reached at the first tick from which, to the end of the run (and at least the last
   1 s), the screwdriver points down and is held; that tick is the completion time;
 - score 1 if the final state is reached and the pivot was controlled; 0.5 if it is reached but the pivot
@@ -60,7 +60,7 @@ from respilot.sim.hand_model import Mounting
 from respilot.sim.script import OperatorScript, pose
 from respilot.sim.sink import TaskTrace
 from respilot.sim.tasks.base import Task, TaskScore
-from respilot.sim.tasks.p_to_q import (
+from respilot.sim.tasks.screwdriver import (
     CONTACT_TOLERANCE_M,
     HANDLE_LENGTH_M,
     add_screwdriver,
