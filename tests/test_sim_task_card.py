@@ -24,8 +24,10 @@ from respilot.sim.tasks.card import (
 )
 
 RATE_HZ = 300.0
-MEASURED_RESGP_SCORE = 0.5
-"""What the scripted Res-GP run scores (off the table, held by thumb, middle link and palm: see docs/tasks/card.md)."""
+MEASURED_RESGP_SCORE = 1.0
+MEASURED_RESGP_TIME_S = 12.87
+"""What the scripted Res-GP run scores and when (lifted off, pinched between the thumb's tip and the middle's
+distal segment: see docs/tasks/card.md)."""
 
 REST = np.array(CARD_POSITION_M)
 LEVEL = np.array([1.0, 0.0, 0.0, 0.0])
@@ -34,14 +36,18 @@ OVERHANG = np.array([TABLE_EDGE_X_M - 0.02, REST[1], REST[2]])
 TOUCH_M = CARD_HALF_M[2] + TIP_RADIUS_M
 
 
-def make_trace(centres_m: np.ndarray, thumb_m: np.ndarray | None, finger_m: np.ndarray | None) -> TaskTrace:
-    """A level card at ``centres_m`` (T, 3), the thumb and middle tips at the given points (T, 3) (else far away)."""
+def make_trace(
+    centres_m: np.ndarray, thumb_m: np.ndarray | None, finger_m: np.ndarray | None, index_m: np.ndarray | None = None
+) -> TaskTrace:
+    """A level card at ``centres_m`` (T, 3), the thumb, middle and index tips at the given points (T, 3) (else far away)."""
     n = len(centres_m)
     tips = np.full((n, 6, 3), 1.0)
     if thumb_m is not None:
         tips[:, 2] = thumb_m
     if finger_m is not None:
         tips[:, 4] = finger_m
+    if index_m is not None:
+        tips[:, 3] = index_m
     trace = TaskTrace(tuple(f"j{i}" for i in range(16)), ("index", "middle", "ring"), ("card",))
     trace.t = np.arange(n) / RATE_HZ
     trace.object_pose = {"card": np.concatenate([centres_m, np.tile(LEVEL, (n, 1))], axis=1)}
@@ -106,18 +112,30 @@ def test_detector_success_half_and_failures() -> None:
     same_side = TASK.score(make_trace(flat, flat_above, flat_above + [0.02, 0.0, 0.0]))  # both tips on top: no pinch
     assert same_side.score == 0.0
 
+    pressed = TASK.score(make_trace(centres, below + [0.0, 0.0, 0.005], above))  # thumb squeezed 5 mm into the face
+    assert pressed.score == 1.0
+    scissors = TASK.score(make_trace(centres, None, below, index_m=above))  # two fingers, no thumb: a pinch too
+    assert scissors.score == 1.0
+    off_card = TASK.score(make_trace(centres, below + [0.0, CARD_HALF_M[1] + 0.02, 0.0], above))  # thumb beside the card
+    assert off_card.score == 0.5 and "not held by a two-sided pinch" in off_card.reason
+
 
 @pytest.fixture(scope="module")
-def resgp_run(allegro: RobotHand):  # type: ignore[no-untyped-def]
+def resgp_runs(allegro: RobotHand):  # type: ignore[no-untyped-def]
     calibration = task_calibration(allegro)
-    return run_task(get_task("card"), task_pipeline("resgp", allegro, calibration), method="resgp")
+    return [run_task(get_task("card"), task_pipeline("resgp", allegro, calibration), method="resgp") for _ in range(2)]
 
 
-def test_scripted_resgp_run_scores_as_measured(resgp_run) -> None:  # type: ignore[no-untyped-def]
+def test_scripted_resgp_run_scores_as_measured(resgp_runs) -> None:  # type: ignore[no-untyped-def]
+    resgp_run, again = resgp_runs
     assert TASK.script().fingers_used() == ("middle",)  # the operator uses a constraint
     assert resgp_run.trace.error == ""
     assert resgp_run.trace.constrained.any()
     assert resgp_run.score.score == MEASURED_RESGP_SCORE
+    # 12.87 s with single-threaded BLAS (respilot's default), 12.78 s with numpy's threads: both in this tolerance
+    assert resgp_run.score.time_s == pytest.approx(MEASURED_RESGP_TIME_S, abs=0.15)
+    assert again.score == resgp_run.score  # deterministic: the same script gives the same run
+    np.testing.assert_array_equal(again.trace.object_pose["card"], resgp_run.trace.object_pose["card"])
     assert TASK.score(resgp_run.trace) == resgp_run.score  # the detector is a function of the trace
     centre = resgp_run.trace.object_pose["card"][:, :3]
     assert centre[-1, 0] < TABLE_EDGE_X_M < centre[0, 0]  # slid from the table to over the edge

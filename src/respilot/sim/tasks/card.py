@@ -24,9 +24,10 @@ window = the last :data:`FINAL_WINDOW_S` of the run.
 
 - *touching the table* at a tick: a point of the card (corners and edge midpoints of both faces) lies within
   :data:`TABLE_TOUCH_M` of the table's box; *clear*: every such point is at least :data:`CLEAR_M` from it.
-- *pinched* at a tick: the thumb tip and one finger tip are on opposite sides of the card's plane, each within
-  :data:`PINCH_GAP_M` of touching its face, with the tip centres over the card (their projections on its plane
-  inside its outline grown by :data:`PINCH_OUTLINE_MARGIN_M`).
+- *pinched* at a tick: two digit tips (thumb, index, middle or ring: a thumb-finger pinch or two fingers
+  scissoring the card) are on opposite sides of the card's plane, each within :data:`PINCH_GAP_M` of touching its
+  face or pressed into it (soft contacts let a squeezed tip sink a few mm), with the tip centres over the card
+  (their projections on its plane inside its outline grown by :data:`PINCH_OUTLINE_MARGIN_M`).
 - 1: over the final window pinched and clear of the table, and moving less than :data:`HELD_MOTION_M`; time = the
   first tick from which it stays pinched and clear to the end.
 - 0.5: over the final window pinched but touching the table (not lifted off), or clear of the table and still but
@@ -35,17 +36,34 @@ window = the last :data:`FINAL_WINDOW_S` of the run.
 - 0: otherwise (left on the table, or dropped).
 
 Script (authored against Res-GP, watching rendered frames, the fingertips and the card's pose; the shapes are
-:data:`SCRIPT_POSES_DEG`): the thumb parks under the table's edge; the middle fingertip comes down on the card
-and draws it toward the wrist until it overhangs the edge; the middle moves above the overhang and presses it
-onto the thumb; the middle pedal turns on the thumb-middle constraint (1 cm: it squeezes); thumb and middle rise
-40 mm; hold. What happens on the robot: the card slides until its balance point passes the edge and tips onto
-the waiting thumb (the thumb's last link catches it), the middle finger presses it there, and the lift carries
-it off the table held between the thumb's tip, the middle finger's last link and the palm, steeply tilted: off
-the table but not in a fingertip pinch, 0.5 by the rules above. A fingertip pinch of the overhang from below is
-out of this hand's reach: with the palm down and the edge under the palm, the thumb comes from above, so its
-distal link crosses the card's plane over the overhang (checked in a variant of this scene with the table top
-10 mm lower: of 1500 thumb postures sampled through Res-GP, none puts the tip under a 30 mm overhang without
-the link through the card).
+:data:`SCRIPT_POSES_DEG`): the thumb parks under the table's edge; the middle fingertip comes down on the card and
+draws it toward the wrist until it overhangs the edge; the middle moves above the overhang and presses it onto the
+thumb; the middle pedal turns on the thumb-middle constraint (1 cm: it squeezes); thumb and middle rise 40 mm, the
+index curling out of the way; hold. What happens on the robot: the card slides until its balance point passes the
+edge and tips onto the waiting thumb (the thumb's last link catches it), the middle finger presses it there, and
+the lift carries it off the table, tilted about 45 deg, pinched between the thumb's tip (below, pressed about 3 mm
+into the face) and the middle finger's distal segment (above: its tip sphere 1.3 mm off the face, within
+:data:`PINCH_GAP_M`, the force carried by its last link): thumb tip 0.8 N, middle's last link 0.7 N, the palm
+lightly touching (0.15 N); score 1 by the rules above. Without the index curl in the lift the same grasp ends with
+the middle's tip 4 mm off the face (0.5): the pinch is that close to the rule's edge. A fingertip pinch of the flat
+overhang from below is out of this hand's reach in this scene: with the palm down and the edge under the palm, the
+thumb comes from above, so its distal link crosses the card's plane over the overhang (checked in a variant of this
+scene with the table top 10 mm lower: of 1500 thumb postures sampled through Res-GP, none puts the tip under a 30
+mm overhang without the link through the card).
+
+Other placements (the table and card can be put anywhere around the hand, as an arm would place the wrist; the
+mounting itself is chosen by name, ``palm_down``). A search over Res-GP thumb postures and card and table
+placements, with MuJoCo's exact geom distances, finds fingertip pinches of an overhanging card only under the
+palm: the thumb tip 25-40 mm toward the wrist from the finger bases and 45-85 mm above the world origin, a
+finger curled back under the palm on the other face (e.g. thumb tip at (-35, -17, 53) mm below the card, middle
+tip on top, the card's long side along y, the table on the ring side with its corner under the finger bases).
+Fingers pressing forward (tip lowest) reach the card only 30 mm or more in front of the finger bases, where the
+thumb cannot get under it. What is missing is the slide: at that height only the ring finger can sweep the card
+30 mm sideways onto such a pinch (spread -14 to 14 deg with its MCP and PIP at 92 deg), and it presses with its
+tip only with its DIP hyperextended (-13 deg), which Res-GP does not output in that posture (12 deg or more), so
+it presses with its last link, which slides over the card. Commanding the joints directly (no retargeter), that
+scene lifts the card 25 mm between the thumb and middle tips, but only 4.5 mm clear of the table (the rule asks
+5 mm).
 """
 
 from __future__ import annotations
@@ -112,7 +130,8 @@ def table_distance_m(points_m: NDArray[np.float64]) -> NDArray[np.float64]:
 
 
 def pinched(trace: TaskTrace) -> NDArray[np.bool_]:
-    """Per tick: the thumb tip and a finger tip are on opposite faces of the card, touching it, over its outline."""
+    """Per tick: two digit tips (thumb, index, middle, ring) are on opposite faces of the card, touching it, over its
+    outline (a thumb-finger pinch, or two fingers scissoring it)."""
     pose_t = np.asarray(trace.object_pose["card"], dtype=np.float64)
     tips = np.asarray(trace.fingertips_world, dtype=np.float64)
     # tip centres in the card's frame: rotate by the inverse quaternion
@@ -120,11 +139,13 @@ def pinched(trace: TaskTrace) -> NDArray[np.bool_]:
     local = quat_rotate(inverse[:, None, :], tips[:, 2:6] - pose_t[:, None, :3])
     hx, hy, hz = CARD_HALF_M
     over = (np.abs(local[..., 0]) <= hx + PINCH_OUTLINE_MARGIN_M) & (np.abs(local[..., 1]) <= hy + PINCH_OUTLINE_MARGIN_M)
-    touching = over & (np.abs(np.abs(local[..., 2]) - hz - TIP_RADIUS_M) <= PINCH_GAP_M)
-    side = np.sign(local[..., 2])
-    thumb = touching[:, 0]
-    fingers = touching[:, 1:] & (side[:, 1:] == -side[:, :1])
-    result: NDArray[np.bool_] = thumb & fingers.any(axis=1)
+    # touching a face: at most PINCH_GAP_M off it, or pressed into it (MuJoCo's soft contacts let a squeezed tip sink
+    # a few mm), with the tip centre still on its own side of the card
+    gap_m = np.abs(local[..., 2]) - hz - TIP_RADIUS_M
+    touching = over & (gap_m <= PINCH_GAP_M) & (np.abs(local[..., 2]) > hz)
+    above = (touching & (local[..., 2] > 0)).any(axis=1)
+    below = (touching & (local[..., 2] < 0)).any(axis=1)
+    result: NDArray[np.bool_] = np.logical_and(above, below)
     return result
 
 
@@ -256,6 +277,10 @@ SCRIPT_POSES_DEG: dict[str, dict[str, float]] = {
         "middle_mcp_flex": 53.8,
         "middle_pip_flex": 89.1,
         "middle_dip_flex": 58.1,
+        "index_mcp_spread": -10.0,
+        "index_mcp_flex": 90.0,
+        "index_pip_flex": 70.0,
+        "index_dip_flex": 40.0,
     },
     "lift 4": {
         "thumb_cmc_spread": 3.0,
@@ -266,6 +291,10 @@ SCRIPT_POSES_DEG: dict[str, dict[str, float]] = {
         "middle_mcp_flex": 90.0,
         "middle_pip_flex": 90.4,
         "middle_dip_flex": 60.5,
+        "index_mcp_spread": -10.0,
+        "index_mcp_flex": 90.0,
+        "index_pip_flex": 70.0,
+        "index_dip_flex": 40.0,
     },
 }
 """The script's hand shapes: thumb and middle glove channels [deg] set on calibration pose ``pinch_middle_far``,
@@ -274,7 +303,8 @@ the operator wants them). Thumb: parked under the table's edge (tip 35 mm toward
 line, 17 mm below the table top) until the pinch. Middle tip: ``above`` 28 mm over the card's far half; ``press``
 on the card; ``slide 1``-``slide 4`` drawn 40 mm toward the wrist; ``lift off`` and ``over the overhang`` up and
 back above the thumb; ``pinch`` down on the overhang 25 mm above the thumb; ``lift 1``-``lift 4`` thumb and
-middle raised 10-40 mm."""
+middle raised 10-40 mm, with the index curled out of the way in ``lift 3`` and ``lift 4`` (tried with the index
+spread at -20, -10 or 0 deg with its MCP at 90 deg, and at -10 deg with 80 deg: each scores 1)."""
 
 
 class CardTask(Task):
@@ -321,7 +351,8 @@ class CardTask(Task):
         notes = (
             "Middle fingertip drags the card 40 mm toward the wrist until it overhangs the table's edge, thumb parked "
             "under the overhang; middle moves above the thumb; middle pedal on (the constraint pinches the card "
-            "between the two tips); thumb and middle raised 40 mm; hold. Authored against Res-GP."
+            "between the two tips); thumb and middle raised 40 mm, index curled out of the way; hold. Authored against "
+            "Res-GP."
         )
         return OperatorScript.build(steps, pedal, notes=notes, tail_s=1.0)
 
