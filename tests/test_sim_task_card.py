@@ -27,7 +27,7 @@ RATE_HZ = 300.0
 MEASURED_RESGP_SCORE = 1.0
 MEASURED_RESGP_TIME_S = 12.87
 """What the scripted Res-GP run scores and when (lifted off, pinched between the thumb's tip and the middle's
-distal segment: see docs/tasks/card.md)."""
+distal segment: see docs/simulation.md)."""
 
 REST = np.array(CARD_POSITION_M)
 LEVEL = np.array([1.0, 0.0, 0.0, 0.0])

@@ -16,7 +16,7 @@ from respilot.sim.tasks.pivot import TASK, pivot_motion
 
 RATE_HZ = 300.0
 MEASURED_RESGP_SCORE = 1.0
-"""What the scripted Res-GP run scores (see docs/tasks/pivot.md)."""
+"""What the scripted Res-GP run scores (see docs/simulation.md)."""
 GRIP_M = np.array([0.0, 0.0, 0.03])
 """Where the hand-made traces' thumb holds the handle; the axis turns about it."""
 

@@ -16,7 +16,7 @@ from respilot.sim.tasks.rot_v import CUBE_HALF_SIZE_M, CUBE_REST_Z_M, PALM_FACE_
 
 RATE_HZ = 300.0
 MEASURED_RESGP_SCORE = 0.0
-"""What the scripted Res-GP run scores (the cube is lifted, turned 90 deg and put down on its side: see docs/tasks/rot_h.md)."""
+"""What the scripted Res-GP run scores (the cube is lifted, turned 90 deg and put down on its side: see docs/simulation.md)."""
 
 
 def quat_axis(axis: tuple[float, float, float], angle_rad: np.ndarray) -> np.ndarray:

@@ -15,7 +15,7 @@ from respilot.sim.tasks.rot_v import CUBE_MASS_KG, CUBE_REST_Z_M, TASK, cube_mot
 
 RATE_HZ = 300.0
 MEASURED_RESGP_SCORE = 1.0
-"""What the scripted Res-GP run scores (the cube turns about 81 deg, tilting at most about 15: see docs/tasks/rot_v.md)."""
+"""What the scripted Res-GP run scores (the cube turns about 81 deg, tilting at most about 15: see docs/simulation.md)."""
 
 
 def quat_z(angle_rad: np.ndarray) -> np.ndarray:

@@ -23,7 +23,7 @@ from respilot.sim.tasks.wrench import (
 
 RATE_HZ = 300.0
 MEASURED_RESGP_SCORE = 1.0
-"""What the scripted Res-GP run scores (lifted about 45 mm, held in a four-finger grasp: see docs/tasks/wrench.md)."""
+"""What the scripted Res-GP run scores (lifted about 45 mm, held in a four-finger grasp: see docs/simulation.md)."""
 
 QUAT = np.array([np.cos(WRENCH_YAW_RAD / 2), 0.0, 0.0, np.sin(WRENCH_YAW_RAD / 2)])
 AXIS = np.array([np.cos(WRENCH_YAW_RAD), np.sin(WRENCH_YAW_RAD), 0.0])

@@ -148,7 +148,7 @@ def write_task_report(outcomes: dict[str, dict[str, TaskOutcome]], out: Path, ta
             cells.append(f"{outcome.score:g}" + ("" if outcome.time_s is None else f" ({outcome.time_s:.1f} s)"))
         total = sum(o.score for o in by_task.values())
         lines.append(f"| {METHOD_LABELS.get(method, method)} | " + " | ".join(cells) + f" | {total:g} |")
-    lines += ["", "Tasks: " + "; ".join(f"{TASK_LABELS.get(t, t)}: {get_task(t).title}" for t in task_names) + ".", ""]
+    lines += ["", "The tasks: " + "; ".join(get_task(t).title for t in task_names) + ".", ""]
     lines += ["## What each detector saw", ""]
     for method, by_task in outcomes.items():
         for task in task_names:
@@ -182,13 +182,10 @@ def plot_task_scores(outcomes: dict[str, dict[str, TaskOutcome]], path: Path, ta
     fig, ax = plt.subplots(figsize=(9, 3.6), dpi=130)
     for i, method in enumerate(methods):
         scores = [outcomes[method][t].score if t in outcomes[method] else 0.0 for t in task_names]
-        ax.bar(
-            x + (i - (len(methods) - 1) / 2) * width,
-            scores,
-            width,
-            label=METHOD_LABELS.get(method, method),
-            color=colours[i % len(colours)],
-        )
+        centres = x + (i - (len(methods) - 1) / 2) * width
+        ax.bar(centres, scores, width, label=METHOD_LABELS.get(method, method), color=colours[i % len(colours)])
+        for centre, score in zip(centres, scores, strict=True):  # the value on each bar (a 0 is otherwise invisible)
+            ax.text(centre, score + 0.02, f"{score:g}", ha="center", va="bottom", fontsize=6.5, color="#333333")
     ax.set_xticks(x, [TASK_LABELS.get(t, t) for t in task_names])
     ax.set_ylim(0, 1.1)
     ax.set_yticks([0, 0.5, 1])

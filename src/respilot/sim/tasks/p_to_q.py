@@ -58,7 +58,7 @@ and throws it off the hand. What works, in five moves (17 s):
 
 Res-GP scores 1 with this script at 14.24 s (25 deg from upright, the butt 21 mm above the palm; in MuJoCo
 the four fingertips are the only parts of the hand touching it, ring 8.1 N, thumb 3.4 N, middle 2.3 N,
-index 1.7 N; see ``docs/tasks/p_to_q.md`` for every method). The result does not hang on where exactly
+index 1.7 N; see ``docs/simulation.md`` for every method). The result does not hang on where exactly
 the screwdriver was put down: moved by up to 3 mm along or across the finger (a 3 x 3 grid) it scores 1 at
 14.24 s; 6 mm along the finger toward the wrist and 6 mm toward the ring side still score 1, 6 mm toward
 the fingertips 0.5 (tilted 30 deg) and 6 mm toward the thumb side 0. The script was not adjusted for any
