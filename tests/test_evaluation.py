@@ -284,7 +284,7 @@ def test_demo_writes_a_report(tmp_path: Path, capsys) -> None:
     assert (out / "workspace.md").read_text() in report and "Res-GP / HKVM" in report and "pipeline_index" in report
     assert f"{evaluation['results']['resgp']['fingertip_cm3']:.1f}" in report
     bench = json.loads((out / "bench.json").read_text())
-    assert list(bench["results"]) == list(BENCHMARKS) and bench["trajectory"]["n_frames"] == 120
+    assert list(bench["results"]) == [n for n in BENCHMARKS if n != "transport"] and bench["trajectory"]["n_frames"] == 120
     assert bench["results"]["sim"]["realtime_factor"] > 0 and bench["results"]["sim"]["contact_share"] > 0.5
     assert "## A simulated task" in report and "![" in report and f"task_{DEMO_TASK}.png" in report
     calibration = load_calibration(out / "calibration.json")

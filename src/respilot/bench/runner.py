@@ -26,6 +26,7 @@ from respilot.bench.pipeline_cases import PIPELINE_BENCHMARKS
 from respilot.bench.retargeting import RETARGETING_BENCHMARKS
 from respilot.bench.sim import SIM_BENCHMARKS
 from respilot.bench.trajectory import benchmark_trajectory
+from respilot.bench.transport import TRANSPORT_BENCHMARKS
 from respilot.frames import HandFrame
 from respilot.hands.human import HumanHand
 from respilot.hands.robot import RobotHand
@@ -38,6 +39,7 @@ BENCHMARKS: dict[str, Callable[[BenchContext], dict[str, Any]]] = {
     **PIPELINE_BENCHMARKS,
     **LOOP_BENCHMARKS,
     **SIM_BENCHMARKS,
+    **TRANSPORT_BENCHMARKS,
 }
 """Benchmark name -> function. Names are the keys of the JSON ``results``."""
 

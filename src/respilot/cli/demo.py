@@ -38,7 +38,8 @@ def run(args: argparse.Namespace) -> int:
     render_qualitative(out / "qualitative.png", profile=profile, hand=hand, retargeters=kept["retargeters"])
     say("[demo] timing benchmark")
     simulated = hand.name == "allegro_right" and _simulation_available()
-    names = None if simulated else [name for name in BENCHMARKS if name != "sim"]
+    # the transport benchmark needs a second process and the network stack: `respilot bench --only transport`
+    names = [name for name in BENCHMARKS if name != "transport" and (simulated or name != "sim")]
     report = run_benchmarks(names=names, n_frames=args.frames, hand=hand, progress=lambda name: say(f"[demo]   {name}"))
     write_report(report, out / "bench.json")
     plot_pipeline_timing(report, out / "bench_pipeline.png")
