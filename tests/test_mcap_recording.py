@@ -255,3 +255,40 @@ def test_killed_recording_is_readable_up_to_its_last_flush(tmp_path: Path) -> No
     with h5py.File(export_hdf5(path, tmp_path / "killed.h5"), "r") as h5:
         assert h5.attrs["truncated"]
         np.testing.assert_array_equal(h5["respilot/command"]["position"][:, 0], sorted(decoded))
+
+
+def test_teleop_records_mcap_that_standard_tools_read_and_export_writes_hdf5(tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
+    import h5py
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    from respilot.bench.trajectory import benchmark_trajectory
+    from respilot.cli import main
+    from respilot.hands.human import HumanHand
+    from respilot.pipeline import load_command_recording
+
+    t, angles = benchmark_trajectory(60, seed=3)
+    recording = tmp_path / "session.npz"
+    np.savez(recording, t=t, glove_angles=angles, keypoints=HumanHand().keypoints(angles))
+    out, mcap_path = tmp_path / "commands.npz", tmp_path / "run.mcap"
+    args = ["teleop", "--recording", recording, "--out", out, "--mcap", mcap_path, "--toggle", "0.2:index"]
+    assert main([str(a) for a in args]) == 0
+    assert f"and {mcap_path}" in capsys.readouterr().out
+    commands = load_command_recording(out)
+    with mcap_path.open("rb") as file:  # the mcap library and its ROS 2 decoder, no respilot
+        decoded = [
+            (channel.topic, message)
+            for _, channel, _, message in make_reader(file, decoder_factories=[DecoderFactory()]).iter_decoded_messages()
+        ]
+    positions = np.array([m.position for topic, m in decoded if topic == "/respilot/command"])
+    assert positions.shape == commands.q.shape and np.allclose(positions, commands.q)
+    frames = [m for topic, m in decoded if topic == "/respilot/hand_frame"]
+    assert len(frames) == 60 and len(frames[0].glove_angles_rad) == 20
+    active = [list(m.active) for topic, m in decoded if topic == "/respilot/constraints"]
+    assert active[0] == [False, False, False] and active[-1] == [True, False, False]
+    h5 = tmp_path / "run.h5"
+    assert main(["export", str(mcap_path), "--out", str(h5)]) == 0
+    with h5py.File(h5, "r") as file:
+        assert np.allclose(file["respilot/command/position"][()], commands.q)
+        assert len(file["respilot/hand_frame/glove_angles_rad"]) == 60
+        assert [str(n.decode() if isinstance(n, bytes) else n) for n in file.attrs["joint_names"]] == list(commands.joint_names)

@@ -154,8 +154,23 @@ def run(args: argparse.Namespace) -> int:
         print("starting the retargeting worker process ...", file=sys.stderr, flush=True)
         pipeline = ProcessWorker(recipe)
     config = ControllerConfig(control_rate_hz=args.rate, max_joint_speed_rad_s=args.speed_limit)
-    sink = RecordingSink(args.out, hand.joint_names, fingers=fingers, time_offset_s=t0)
-    runner = LoopRunner(Controller(hand, config), pipeline, RecordedFrames(frames), sink, toggles=toggles)  # type: ignore[arg-type]
+    sink: Any = RecordingSink(args.out, hand.joint_names, fingers=fingers, time_offset_s=t0)
+    recorder = None
+    if args.mcap is not None:
+        from respilot.pipeline import FanOutSink
+        from respilot.recording import McapRecorder
+
+        recorder = McapRecorder(args.mcap, hand.joint_names, fingers, side=args.side)
+        sink = FanOutSink(sink, recorder)
+    runner = LoopRunner(
+        Controller(hand, config),
+        pipeline,  # type: ignore[arg-type]
+        RecordedFrames(frames),
+        sink,
+        toggles=toggles,
+        on_result=recorder,
+        on_frame=None if recorder is None else recorder.write_frame,
+    )
     try:
         stats = runner.run(duration_s=duration + 2.0 / args.rate, realtime=args.realtime)  # the last frame gets a tick
     finally:
@@ -192,7 +207,7 @@ def _report(args: argparse.Namespace, method: str, stats: Any, bad: int) -> None
     infeasible = sum(1 for r in stats.results if str(r.status) == "infeasible")
     if infeasible:
         print(f"warning: the constraints could not be met in {infeasible} frames (status infeasible)", file=sys.stderr)
-    print(f"wrote {args.out}")
+    print(f"wrote {args.out}" + (f" and {args.mcap}" if args.mcap is not None else ""))
 
 
 def register(commands: argparse._SubParsersAction) -> None:  # type: ignore[type-arg,unused-ignore]
@@ -250,6 +265,12 @@ def register(commands: argparse._SubParsersAction) -> None:  # type: ignore[type
         choices=("rot_h", "rot_v", "p_to_q", "wrench", "card", "pivot"),
         help="drive the simulated hand in a task scene (MuJoCo): rot_h, rot_v, p_to_q, wrench, card, pivot; without "
         "--recording the task's scripted operator plays (its pedal presses too, unless --no-script-pedal)",
+    )
+    teleop.add_argument(
+        "--mcap",
+        type=Path,
+        help="also record the run as MCAP with ROS 2 messages (commands, q_c, q_d, frames, R_c, timings, status; "
+        "q_sim with --sim), readable without respilot; needs respilot[net]",
     )
     teleop.add_argument("--video", type=Path, help="with --sim: write an MP4 (or a .png strip) of the run, headless")
     teleop.add_argument(

@@ -50,6 +50,13 @@ def run_sim(
             observers.append(viewer)
         else:
             print("warning: --viewer: no display here; running headless (use --video to record the run)", file=sys.stderr)
+    recorder = None
+    if args.mcap is not None:
+        from respilot.recording import McapRecorder
+
+        fingers = tuple(f for f in hand.fingertips if f != "thumb")
+        recorder = McapRecorder(args.mcap, hand.joint_names, fingers, side=args.side)
+        observers.append(_Recording(recorder))
     script_duration = task.script().duration_s
     if frames is None:
         say(f"[teleop] {task.title}: the task's scripted operator through {method} ({script_duration:.1f} s)")
@@ -66,8 +73,12 @@ def run_sim(
             duration_s=None if frames is None else (duration_s or 0.0) + 2.0 / args.rate,
             observers=observers,
             realtime=args.realtime,
+            on_result=recorder,
+            on_frame=None if recorder is None else recorder.write_frame,
         )
     finally:
+        if recorder is not None:
+            recorder.close()
         for toggle_source in toggles:
             toggle_source.close()
         if not isinstance(pipeline, Pipeline):
@@ -75,7 +86,7 @@ def run_sim(
         if viewer is not None:
             viewer.close()
     for observer in observers:
-        if observer is not viewer:
+        if observer is not viewer and not isinstance(observer, _Recording):  # the recorder is closed above
             observer.close()
     save_sim_record(run, args.out, keypoint_names=hand.keypoint_names, time_offset_s=t0)
     time_text = "" if run.score.time_s is None else f" at {run.score.time_s:.1f} s"
@@ -88,7 +99,8 @@ def run_sim(
         print(f"warning: {bad} bad frames skipped (--on-bad-frame hold): the previous command was held", file=sys.stderr)
     for error in run.stats.errors:
         print(f"warning: {error}", file=sys.stderr)
-    print(f"wrote {args.out}" + (f" and {args.video}" if args.video is not None else ""))
+    written = [str(p) for p in (args.out, args.video, args.mcap) if p is not None]
+    print(f"wrote {' and '.join(written)}")
     if run.trace.error:
         stopped = f"respilot teleop: error: {run.trace.error}; the run stopped there ({args.out} holds it up to then)"
         print(stopped, file=sys.stderr)
@@ -113,3 +125,14 @@ class _PassiveViewer:
     def close(self) -> None:
         if self._handle is not None:
             self._handle.close()
+
+
+class _Recording:
+    """Each tick's command and simulated joints into the MCAP recording."""
+
+    def __init__(self, recorder: Any) -> None:
+        self.recorder = recorder
+
+    def __call__(self, simulation: Any, command: Any) -> None:
+        self.recorder.write(command)
+        self.recorder.write_sim_state(command.time_s, simulation.q)

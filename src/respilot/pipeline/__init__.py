@@ -14,7 +14,7 @@ from respilot.pipeline.filter import ExponentialFilter
 from respilot.pipeline.latency import LatencyHistogram
 from respilot.pipeline.loop import FrameSource, LoopRunner, RecordedFrames, RunStats
 from respilot.pipeline.process_worker import ProcessWorker, WorkerStartError
-from respilot.pipeline.sinks import CommandSink, InMemorySink, RecordingSink, load_command_recording
+from respilot.pipeline.sinks import CommandSink, FanOutSink, InMemorySink, RecordingSink, load_command_recording
 from respilot.pipeline.worker import InlineWorker, RetargetingWorker, ThreadedWorker, WorkerOutput
 
 __all__ = [
@@ -23,6 +23,7 @@ __all__ = [
     "Controller",
     "ControllerConfig",
     "ExponentialFilter",
+    "FanOutSink",
     "FrameSource",
     "InMemorySink",
     "InlineWorker",

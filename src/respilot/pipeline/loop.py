@@ -105,6 +105,8 @@ class LoopRunner:
         clock, sleep: the wall clock and how to wait on it (injected in tests).
         on_result: called with each pipeline result the controller takes (a live view, a recorder, a
             soak test's statistics), on the control thread; its exceptions are counted like the sink's.
+        on_frame: called with each new frame handed to the worker (a recorder), on the control thread; its
+            exceptions are counted too.
     """
 
     def __init__(
@@ -119,6 +121,7 @@ class LoopRunner:
         clock: Callable[[], float] = time.monotonic,
         sleep: Callable[[float], None] = time.sleep,
         on_result: Callable[[PipelineResult], None] | None = None,
+        on_frame: Callable[[HandFrame], None] | None = None,
     ) -> None:
         self.controller = controller
         self.pipeline = pipeline
@@ -130,6 +133,7 @@ class LoopRunner:
         self.clock = clock
         self.sleep = sleep
         self.on_result = on_result
+        self.on_frame = on_frame
 
     def _worker(self, realtime: bool) -> tuple[RetargetingWorker, bool]:
         if isinstance(self.pipeline, RetargetingWorker):
@@ -177,6 +181,11 @@ class LoopRunner:
                     worker.submit(frame, pending, now)
                     stats.submitted_frames += 1
                     pending = []
+                    if self.on_frame is not None:
+                        try:
+                            self.on_frame(frame)
+                        except Exception as error:
+                            stats.error("on_frame", now, error)
                 output = worker.poll()
                 if output is not None:
                     self.controller.update(output.result, received_s=output.received_s)

@@ -134,3 +134,24 @@ def load_command_recording(path: str | Path) -> CommandRecording:
             archive["constrained"],
             tuple(str(f) for f in archive["constrained_fingers"]),
         )
+
+
+class FanOutSink:
+    """Writes each command to several sinks (a robot and a recorder); closes them all, even if one fails."""
+
+    def __init__(self, *sinks: CommandSink) -> None:
+        self.sinks = sinks
+
+    def write(self, command: Command) -> None:
+        for sink in self.sinks:
+            sink.write(command)
+
+    def close(self) -> None:
+        errors = []
+        for sink in self.sinks:
+            try:
+                sink.close()
+            except Exception as error:
+                errors.append(error)
+        if errors:
+            raise errors[0]

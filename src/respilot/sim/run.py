@@ -19,10 +19,11 @@ import numpy as np
 from respilot.calibration.model import Calibration
 from respilot.calibration.operator import SyntheticOperator
 from respilot.errors import SimulationError
+from respilot.frames import HandFrame
 from respilot.hands.robot import RobotHand
 from respilot.io.toggles import ScriptedToggles, ToggleSource
 from respilot.pipeline.controller import Command, Controller, ControllerConfig
-from respilot.pipeline.core import Pipeline
+from respilot.pipeline.core import Pipeline, PipelineResult
 from respilot.pipeline.loop import FrameSource, LoopRunner, RunStats
 from respilot.pipeline.worker import RetargetingWorker
 from respilot.sim.hand_model import build_hand_spec, mounting
@@ -154,6 +155,8 @@ def run_task(
     duration_s: float | None = None,
     observers: Sequence[Observer] = (),
     realtime: bool = False,
+    on_result: Callable[[PipelineResult], None] | None = None,
+    on_frame: Callable[[HandFrame], None] | None = None,
 ) -> TaskRun:
     """Run ``task`` through ``pipeline`` in simulation and score it.
 
@@ -171,6 +174,7 @@ def run_task(
         duration_s: how long to run (default: the script's duration).
         observers: called after each control tick with the simulation (a video recorder, a viewer).
         realtime: run on the wall clock (a live viewer, keys) instead of the simulated clock.
+        on_result, on_frame: called with each pipeline result and each new frame (a recorder).
     """
     params = params if params is not None else SimParameters()
     if isinstance(pipeline, Pipeline):
@@ -187,7 +191,16 @@ def run_task(
     sink = SimulationSink(simulation, task.objects, fingers=fingers, observers=observers)
     sources: list[ToggleSource] = [ScriptedToggles(script.toggle_events())] if source is None else []
     sources.extend(toggles)
-    runner = LoopRunner(controller, pipeline, frames, sink, toggles=sources, rate_hz=params.control_rate_hz)
+    runner = LoopRunner(
+        controller,
+        pipeline,
+        frames,
+        sink,
+        toggles=sources,
+        rate_hz=params.control_rate_hz,
+        on_result=on_result,
+        on_frame=on_frame,
+    )
     start = time.perf_counter()
     stats = runner.run(duration_s=duration_s if duration_s is not None else script.duration_s, realtime=realtime)
     wall = time.perf_counter() - start
