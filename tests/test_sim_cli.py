@@ -26,7 +26,7 @@ def run(capsys: pytest.CaptureFixture[str], *argv: object) -> tuple[int, str, st
 def test_teleop_sim_options_need_sim(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "run.npz"
     code, _, err = run(capsys, "teleop", "--out", out)
-    assert code == 2 and "needs --recording (or --sim TASK" in err
+    assert code == 2 and "needs --recording (or --source zenoh, or --sim TASK" in err
     recording = tmp_path / "rec.npz"
     t, angles = benchmark_trajectory(20, seed=1)
     np.savez(recording, t=t, glove_angles=angles)

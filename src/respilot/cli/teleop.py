@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from respilot.cli.common import add_hand_options, check_calibration_use, load_hand
+from respilot.cli.network import add_network_options
 from respilot.config.load import METHODS
 from respilot.errors import ConfigError, InvalidInputError, UnknownNameError
 
@@ -83,7 +84,8 @@ def run(args: argparse.Namespace) -> int:
 
     hand = load_hand(args)
     # a task's scripted operator comes with its calibration: Res-GP by default there too
-    method = args.method or ("resgp" if args.calibration or (args.sim and args.recording is None) else "hkvm")
+    scripted_task = args.sim and args.recording is None and args.source != "zenoh"
+    method = args.method or ("resgp" if args.calibration or scripted_task else "hkvm")
     check_calibration_use(method, args.calibration)
     if args.viewer:
         if not args.sim:
@@ -94,8 +96,17 @@ def run(args: argparse.Namespace) -> int:
     if not (np.isfinite(args.distance) and args.distance > 0):
         raise ConfigError(f"--distance must be a positive distance in metres, got {args.distance}")
     _check_distance(hand, args.distance)
-    if args.recording is None and not args.sim:
-        raise ConfigError("teleop needs --recording (or --sim TASK, which plays the task's scripted operator without one)")
+    live = args.source == "zenoh"
+    if live:
+        if args.recording is not None:
+            raise ConfigError("--source zenoh reads frames from the network: drop --recording")
+        if args.duration is None or not args.duration > 0:
+            raise ConfigError("--source zenoh needs --duration SECONDS (how long to run)")
+        args.realtime = True
+    elif args.recording is None and not args.sim:
+        raise ConfigError(
+            "teleop needs --recording (or --source zenoh, or --sim TASK, which plays the task's scripted operator without one)"
+        )
     if args.video is not None and not args.sim:
         raise ConfigError("--video records the simulated hand: it needs --sim TASK")
     if args.sim:
@@ -103,7 +114,7 @@ def run(args: argparse.Namespace) -> int:
 
         get_task(args.sim)  # an unknown task is named before anything is built
     calibration = load_calibration(args.calibration, hand=hand) if args.calibration else None
-    scripted = args.sim and args.recording is None
+    scripted = args.sim and args.recording is None and not live
     if scripted and calibration is None and method in ("resgp", "joint", "gp", "nn", "resnn"):
         from respilot.sim.run import task_calibration
 
@@ -121,6 +132,8 @@ def run(args: argparse.Namespace) -> int:
         retargeter = build_retargeter(method, hand, preset=args.preset, calibration=calibration)
         human, needs_angles = retargeter.human_hand, retargeter.needs_glove_angles
         pipeline = build_pipeline(retargeter, distance_m=args.distance, constrained=args.constrain)
+    if live:
+        return _run_live(args, hand, method, ProcessWorker(recipe) if in_process else pipeline)
     if args.recording is None:
         from respilot.cli.teleop_sim import run_sim
 
@@ -180,6 +193,53 @@ def run(args: argparse.Namespace) -> int:
             pipeline.close()  # type: ignore[attr-defined]
     _report(args, method, stats, bad)
     return 0
+
+
+def _run_live(args: argparse.Namespace, hand: Any, method: str, pipeline: Any) -> int:
+    """Frames and toggles from Zenoh (``respilot/<robot>/...``), on the wall clock for ``--duration`` seconds."""
+    from respilot.cli.network import open_network_session
+    from respilot.pipeline import Controller, ControllerConfig, FanOutSink, LoopRunner, Pipeline, RecordingSink
+    from respilot.transport.sources import ZenohFrameSource, ZenohToggleSource
+
+    session = open_network_session(args)
+    try:
+        frames = ZenohFrameSource(session, args.robot)
+        toggles = _live_toggles(args, [ZenohToggleSource(session, args.robot)])
+        print(f"listening on {frames.key_expr} for {args.duration:g} s", file=sys.stderr, flush=True)
+        if args.sim:
+            from respilot.cli.teleop_sim import run_sim
+
+            return run_sim(args, hand, method, pipeline, frames, toggles, duration_s=args.duration)
+        fingers = tuple(f for f in hand.fingertips if f != "thumb")
+        sink: Any = RecordingSink(args.out, hand.joint_names, fingers=fingers)
+        recorder = None
+        if args.mcap is not None:
+            from respilot.recording import McapRecorder
+
+            recorder = McapRecorder(args.mcap, hand.joint_names, fingers, side=args.side)
+            sink = FanOutSink(sink, recorder)
+        config = ControllerConfig(control_rate_hz=args.rate, max_joint_speed_rad_s=args.speed_limit)
+        runner = LoopRunner(
+            Controller(hand, config),
+            pipeline,
+            frames,
+            sink,
+            toggles=toggles,
+            on_result=recorder,
+            on_frame=None if recorder is None else recorder.write_frame,
+        )
+        try:
+            stats = runner.run(duration_s=args.duration, realtime=True)
+        finally:
+            for toggle_source in toggles:
+                toggle_source.close()
+            if not isinstance(pipeline, Pipeline):
+                pipeline.close()
+        print(f"{frames.received} frames received ({frames.malformed} malformed), source {frames.status}")
+        _report(args, method, stats, 0)
+        return 0
+    finally:
+        session.close()
 
 
 def _report(args: argparse.Namespace, method: str, stats: Any, bad: int) -> None:
@@ -266,6 +326,15 @@ def register(commands: argparse._SubParsersAction) -> None:  # type: ignore[type
         help="drive the simulated hand in a task scene (MuJoCo): rot_h, rot_v, p_to_q, wrench, card, pivot; without "
         "--recording the task's scripted operator plays (its pedal presses too, unless --no-script-pedal)",
     )
+    teleop.add_argument(
+        "--source",
+        choices=("recording", "zenoh"),
+        default="recording",
+        help="where frames come from: --recording (default) or Zenoh (respilot/<robot>/hand_frame and /toggle, on "
+        "the wall clock for --duration seconds; see respilot replay); needs respilot[net]",
+    )
+    teleop.add_argument("--duration", type=float, help="with --source zenoh: how long to run [s]")
+    add_network_options(teleop)
     teleop.add_argument(
         "--mcap",
         type=Path,

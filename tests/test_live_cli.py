@@ -1,0 +1,69 @@
+"""Two processes on loopback: ``respilot replay`` publishes a recording over Zenoh, ``respilot teleop --source zenoh``
+retargets it live (and drives the simulated hand with ``--sim``)."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from respilot.bench.trajectory import benchmark_trajectory
+from respilot.cli import main
+from respilot.hands.human import HumanHand
+from respilot.pipeline import load_command_recording
+
+pytest.importorskip("zenoh")
+
+
+def _replay(recording: Path, endpoint: str) -> subprocess.Popen[str]:
+    code = (
+        "import sys; from respilot.cli import main; "
+        f"sys.exit(main(['replay', {str(recording)!r}, '--connect', {endpoint!r}, '--no-multicast', '--wait', '20']))"
+    )
+    return subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+@pytest.mark.parametrize("sim", [False, True])
+def test_teleop_from_a_replay_over_zenoh(tmp_path: Path, capsys: pytest.CaptureFixture[str], sim: bool) -> None:
+    from respilot.transport.session import free_tcp_port
+
+    t, angles = benchmark_trajectory(150, seed=5)  # 1.5 s at 100 Hz
+    recording = tmp_path / "session.npz"
+    np.savez(recording, t=t, glove_angles=angles, keypoints=HumanHand().keypoints(angles))
+    endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
+    publisher = _replay(recording, endpoint)
+    out = tmp_path / "run.npz"
+    argv = ["teleop", "--source", "zenoh", "--listen", endpoint, "--no-multicast", "--duration", "6", "--worker", "thread"]
+    argv += ["--out", str(out), "--mcap", str(tmp_path / "run.mcap")] + (["--sim", "rot_v"] if sim else [])
+    try:
+        code = main(argv)
+        replay_out, replay_err = publisher.communicate(timeout=60)
+    finally:
+        publisher.kill()
+    assert publisher.returncode == 0, replay_err
+    assert code == 0 and "published 150 frames" in replay_out
+    stdout = capsys.readouterr().out
+    commands = load_command_recording(out)
+    assert 6 * 300 <= len(commands.t) <= 6 * 300 + 2  # 6 s at 300 Hz (--sim gives the last frame its tick)
+    # frames arrived (the loop took them: not stale throughout) and the commands moved with them
+    assert (commands.status == "converged").sum() > 100
+    assert np.ptp(commands.q, axis=0).max() > 0.1
+    if sim:
+        from respilot.sim.record import load_sim_record
+
+        record = load_sim_record(out)
+        assert record.task == "rot_v" and np.isfinite(record.q_sim).all() and "rot_v: score" in stdout
+    else:
+        assert "frames received (0 malformed)" in stdout
+
+
+def test_teleop_source_zenoh_needs_a_duration_and_no_recording(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "run.npz"
+    assert main(["teleop", "--source", "zenoh", "--out", str(out)]) == 2
+    assert "--source zenoh needs --duration SECONDS" in capsys.readouterr().err
+    assert main(["teleop", "--source", "zenoh", "--duration", "1", "--recording", str(out), "--out", str(out)]) == 2
+    assert "--source zenoh reads frames from the network: drop --recording" in capsys.readouterr().err
+    assert not out.exists()
