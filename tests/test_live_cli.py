@@ -37,12 +37,28 @@ def test_teleop_from_a_replay_over_zenoh(tmp_path: Path, capsys: pytest.CaptureF
     publisher = _replay(recording, endpoint)
     out = tmp_path / "run.npz"
     argv = ["teleop", "--source", "zenoh", "--listen", endpoint, "--no-multicast", "--duration", "6", "--worker", "thread"]
-    argv += ["--out", str(out), "--mcap", str(tmp_path / "run.mcap")] + (["--sim", "rot_v"] if sim else [])
+    argv += ["--out", str(out), "--mcap", str(tmp_path / "run.mcap")]
+    argv += ["--sim", "rot_v"] if sim else ["--publish", "--joint-state-topic", "joint_states"]
+    from respilot.transport.keys import command_key, joint_state_key
+    from respilot.transport.ros2 import decode_joint_state
+    from respilot.transport.session import SessionOptions, open_session
+
+    listener = open_session(SessionOptions(connect=(endpoint,), multicast_scouting=False, gossip_scouting=False))
+    received: dict[str, list[bytes]] = {"command": [], "joint_state": []}
+    subscribers = [
+        listener.declare_subscriber(command_key("allegro_right"), lambda s: received["command"].append(s.payload.to_bytes())),
+        listener.declare_subscriber(
+            joint_state_key("joint_states"), lambda s: received["joint_state"].append(s.payload.to_bytes())
+        ),
+    ]
     try:
         code = main(argv)
         replay_out, replay_err = publisher.communicate(timeout=60)
     finally:
         publisher.kill()
+        for subscriber in subscribers:
+            subscriber.undeclare()
+        listener.close()
     assert publisher.returncode == 0, replay_err
     assert code == 0 and "published 150 frames" in replay_out
     stdout = capsys.readouterr().out
@@ -58,6 +74,10 @@ def test_teleop_from_a_replay_over_zenoh(tmp_path: Path, capsys: pytest.CaptureF
         assert record.task == "rot_v" and np.isfinite(record.q_sim).all() and "rot_v: score" in stdout
     else:
         assert "frames received (0 malformed)" in stdout
+        # a third process's view of the published commands: respilot's and the ROS 2 JointState on rmw_zenoh's key
+        assert len(received["command"]) > 1000 and len(received["joint_state"]) > 1000
+        state = decode_joint_state(received["joint_state"][-1])
+        assert state.names == tuple(commands.joint_names) and np.allclose(state.position_rad, commands.q[-1])
 
 
 def test_teleop_source_zenoh_needs_a_duration_and_no_recording(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -219,8 +219,19 @@ def _run_live(args: argparse.Namespace, hand: Any, method: str, pipeline: Any) -
             recorder = McapRecorder(args.mcap, hand.joint_names, fingers, side=args.side)
             sink = FanOutSink(sink, recorder)
         config = ControllerConfig(control_rate_hz=args.rate, max_joint_speed_rad_s=args.speed_limit)
+        controller = Controller(hand, config)
+        if args.publish:
+            from respilot.transport.sinks import ZenohCommandSink, frame_origin_from
+
+            topic = args.joint_state_topic or None
+            publisher = ZenohCommandSink(
+                session, args.robot, hand.joint_names, joint_state_topic=topic, frame_origin=frame_origin_from(controller, frames)
+            )
+            sink = FanOutSink(sink, publisher)
+            ros = f" and as sensor_msgs/JointState on {publisher.joint_state_key}" if topic else ""
+            print(f"publishing commands on {publisher.key_expr}{ros}", file=sys.stderr, flush=True)
         runner = LoopRunner(
-            Controller(hand, config),
+            controller,
             pipeline,
             frames,
             sink,
@@ -334,6 +345,18 @@ def register(commands: argparse._SubParsersAction) -> None:  # type: ignore[type
         "the wall clock for --duration seconds; see respilot replay); needs respilot[net]",
     )
     teleop.add_argument("--duration", type=float, help="with --source zenoh: how long to run [s]")
+    teleop.add_argument(
+        "--publish",
+        action="store_true",
+        help="with --source zenoh: publish each command on respilot/<robot>/command (and as a ROS 2 JointState with "
+        "--joint-state-topic)",
+    )
+    teleop.add_argument(
+        "--joint-state-topic",
+        default="",
+        metavar="TOPIC",
+        help="with --publish: also publish sensor_msgs/JointState on this ROS 2 topic's rmw_zenoh key (e.g. joint_states)",
+    )
     add_network_options(teleop)
     teleop.add_argument(
         "--mcap",
