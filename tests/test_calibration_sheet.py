@@ -15,7 +15,8 @@ import numpy as np
 import pytest
 
 from respilot.calibration.poses import load_pose_library
-from respilot.calibration.sheet import CELL_SIZE_IN, COLUMNS, DPI, HEADER_IN, INACTIVE_COLOUR, render_contact_sheet
+from respilot.calibration.sheet import CELL_SIZE_IN, COLUMNS, DPI, HEADER_IN, render_contact_sheet
+from respilot.calibration.sticks import INACTIVE_COLOUR
 from respilot.errors import ConfigError, HandDescriptionError
 from respilot.hands.robot import RobotHand
 

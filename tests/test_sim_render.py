@@ -11,19 +11,11 @@ import pytest
 from respilot.errors import ConfigError, UnknownNameError
 from respilot.hands.robot import RobotHand
 from respilot.pipeline.core import Pipeline
-from respilot.sim.render import (
-    BACKDROP_RGBA,
-    VIEWS,
-    HandRenderer,
-    VideoRecorder,
-    finger_geoms,
-    render_configurations,
-    rendering_available,
-    rendering_unavailable_reason,
-    write_strip,
-)
+from respilot.sim.pictures import finger_geoms, render_configurations
+from respilot.sim.render import BACKDROP_RGBA, VIEWS, HandRenderer, rendering_available, rendering_unavailable_reason
 from respilot.sim.script import OperatorScript, pose
 from respilot.sim.tasks.base import Task, TaskScore, add_box, add_free_body
+from respilot.sim.video import VideoRecorder, write_strip
 
 mujoco = pytest.importorskip("mujoco")
 pytestmark = pytest.mark.skipif(not rendering_available(), reason=f"no offscreen rendering: {rendering_unavailable_reason()}")
@@ -224,10 +216,10 @@ def test_long_runs_keep_a_bounded_number_of_frames(allegro: RobotHand, tmp_path:
 
 def test_writes_are_atomic(allegro: RobotHand, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     av = pytest.importorskip("av")
-    from respilot.sim import render
+    from respilot.sim import video
 
     frames = [np.full((24, 32, 3), k * 20, dtype=np.uint8) for k in range(10)]
-    render.write_mp4(frames, tmp_path / "ok.mp4", 10)
+    video.write_mp4(frames, tmp_path / "ok.mp4", 10)
     assert len(decode(tmp_path / "ok.mp4")) == 10
     before = (tmp_path / "ok.mp4").read_bytes()
 
@@ -253,9 +245,9 @@ def test_writes_are_atomic(allegro: RobotHand, tmp_path: Path, monkeypatch: pyte
             return getattr(self.real, name)
 
     with pytest.raises(OSError, match="disk full"):
-        render.write_mp4(frames, tmp_path / "ok.mp4", 10, av_module=Broken(av))
+        video.write_mp4(frames, tmp_path / "ok.mp4", 10, av_module=Broken(av))
     with pytest.raises(OSError, match="disk full"):
-        render.write_mp4(frames, tmp_path / "new.mp4", 10, av_module=Broken(av))
+        video.write_mp4(frames, tmp_path / "new.mp4", 10, av_module=Broken(av))
     assert (tmp_path / "ok.mp4").read_bytes() == before  # the old file is untouched
     assert sorted(p.name for p in tmp_path.iterdir()) == ["ok.mp4"]  # no partial file, no temporary file
 
@@ -293,11 +285,11 @@ def test_write_strip_picks_frames_evenly_and_labels_them(tmp_path: Path) -> None
 
 
 def test_rendering_available_is_cached(monkeypatch: pytest.MonkeyPatch) -> None:
-    from respilot.sim import render
+    from respilot.sim import gl, render
 
     assert rendering_available() is True and rendering_unavailable_reason() == ""
-    monkeypatch.setattr(render, "_AVAILABLE", None)
-    monkeypatch.setattr(render, "_UNAVAILABLE_REASON", "")
+    monkeypatch.setattr(gl, "_AVAILABLE", None)
+    monkeypatch.setattr(gl, "_UNAVAILABLE_REASON", "")
 
     def no_context(*args: object, **kwargs: object) -> None:
         raise RuntimeError("no OpenGL here")

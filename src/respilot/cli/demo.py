@@ -91,9 +91,10 @@ def _simulation_available() -> bool:
 
 def _task_section(hand: Any, out: Path) -> list[str]:
     """One task played by its scripted operator through Res-GP in the simulated hand: video, strip, score."""
-    from respilot.sim.render import VideoRecorder, rendering_available
+    from respilot.sim.render import rendering_available
     from respilot.sim.run import run_task, task_calibration, task_pipeline
     from respilot.sim.tasks import get_task
+    from respilot.sim.video import VideoRecorder
 
     task = get_task(DEMO_TASK)
     say(f"[demo] simulated task: {task.title} through Res-GP")

@@ -40,7 +40,7 @@ def run_sim(
     params = SimParameters(control_rate_hz=args.rate, physics_rate_hz=args.rate * max(1, -(-1000 // int(args.rate))))
     observers: list[Any] = []
     if args.video is not None:
-        from respilot.sim.render import VideoRecorder
+        from respilot.sim.video import VideoRecorder
 
         observers.append(VideoRecorder(args.video, fps=30, view="task"))
     viewer = None

@@ -18,7 +18,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from respilot.calibration.poses import CalibrationPose
-from respilot.calibration.sheet import (
+from respilot.calibration.sheet import _show_picture, resolve_style, robot_pictures
+from respilot.calibration.sticks import (
     VIEW_AZIMUTH_DEG,
     VIEW_ELEVATION_DEG,
     _Camera,
@@ -26,9 +27,6 @@ from respilot.calibration.sheet import (
     _frames,
     _human_drawing,
     _robot_drawing,
-    _show_picture,
-    resolve_style,
-    robot_pictures,
 )
 from respilot.errors import ConfigError
 from respilot.evaluation.operators import OperatorProfile, paper_operators

@@ -60,7 +60,7 @@ def run_one(task_name: str, method: str, out: str, video: str) -> TaskOutcome:
     observers: list[Any] = []
     path = ""
     if video:
-        from respilot.sim.render import VideoRecorder
+        from respilot.sim.video import VideoRecorder
 
         path = str(Path(out) / "videos" / f"{task_name}_{method}.{video}")
         observers.append(VideoRecorder(path, fps=20, view="task", width=400, height=300))
