@@ -61,9 +61,14 @@ def test_teleop_from_a_replay_over_zenoh(tmp_path: Path, capsys: pytest.CaptureF
         listener.close()
     assert publisher.returncode == 0, replay_err
     assert code == 0 and "published 150 frames" in replay_out
-    stdout = capsys.readouterr().out
+    captured = capsys.readouterr()
+    stdout = captured.out
     commands = load_command_recording(out)
-    assert 6 * 300 <= len(commands.t) <= 6 * 300 + 2  # 6 s at 300 Hz (--sim gives the last frame its tick)
+    if sim:
+        assert 6 * 300 <= len(commands.t) <= 6 * 300 + 2  # 6 s at 300 Hz on the fixed grid (the last frame gets its tick)
+    else:  # the responsive loop: the grid plus a tick as each result arrives, spanning the 6 s
+        assert len(commands.t) > 300 and commands.t[-1] - commands.t[0] > 5.5
+        assert np.all(np.diff(commands.t) > 0)
     # frames arrived (the loop took them: not stale throughout) and the commands moved with them
     assert (commands.status == "converged").sum() > 100
     assert np.ptp(commands.q, axis=0).max() > 0.1
@@ -78,6 +83,26 @@ def test_teleop_from_a_replay_over_zenoh(tmp_path: Path, capsys: pytest.CaptureF
         assert len(received["command"]) > 1000 and len(received["joint_state"]) > 1000
         state = decode_joint_state(received["joint_state"][-1])
         assert state.names == tuple(commands.joint_names) and np.allclose(state.position_rad, commands.q[-1])
+        # the glove went away after 1.5 s: the source is reported stalled, the command held (stale) from then on
+        err = captured.err
+        assert "frame_source: live" in err and "frame_source: stalled" in err and "command: stale" in err
+        stale = np.flatnonzero(commands.status == "stale")
+        last_moving = int(np.flatnonzero(commands.status == "converged")[-1])
+        assert stale[-1] == len(commands.t) - 1 and np.all(
+            stale[stale > last_moving] == np.arange(last_moving + 1, len(commands.t))
+        )
+        np.testing.assert_array_equal(
+            commands.q[last_moving + 1 :],
+            np.repeat(commands.q[last_moving : last_moving + 1], len(commands.t) - last_moving - 1, axis=0),
+        )
+        # and the MCAP recording says so too, read without respilot
+        from mcap.reader import make_reader
+        from mcap_ros2.decoder import DecoderFactory
+
+        with open(tmp_path / "run.mcap", "rb") as stream:
+            reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+            changes = [(m.source, m.status) for _, _, _, m in reader.iter_decoded_messages(topics=["/respilot/status"])]
+        assert ("frame_source", "stalled") in changes and ("command", "stale") in changes
 
 
 def test_teleop_source_zenoh_needs_a_duration_and_no_recording(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -1,18 +1,27 @@
-"""Benchmark ``transport``: glove to command and back over Zenoh, two processes on this machine.
+"""Benchmark ``transport``: glove message to published command, through the teleop loop, two processes.
 
-A glove process (spawned) publishes the benchmark frames at 120 Hz on ``respilot/bench/hand_frame``; this
-process receives each (:class:`~respilot.transport.sources.ZenohFrameSource`), runs a minimal pipeline
-(HKVM and the constraint projection, ``build_pipeline(build_retargeter("hkvm", hand))``) on the newest
-frame and publishes the command (:class:`~respilot.transport.sinks.ZenohCommandSink`), which echoes the
-frame's send time; the glove process receives the command and takes the latency as its receipt time
-minus that send time. Both times are the glove process's own ``time.time()``, so no clock is shared
-across processes. The peers talk over tcp/127.0.0.1 with scouting off. ``*_ms`` are the end-to-end
-latencies (two hops, decode, pipeline, encode); ``pipeline_median_ms`` is the pipeline's share. A frame
-that arrives while the pipeline is busy replaces the one waiting (``skipped_frames``).
+A glove process (spawned) publishes the benchmark frames at 120 Hz on ``respilot/bench/hand_frame``. This
+process runs what ``respilot teleop --source zenoh --publish`` runs: a
+:class:`~respilot.transport.sources.ZenohFrameSource`, the :class:`~respilot.pipeline.loop.LoopRunner` at
+300 Hz in its responsive mode (it wakes when a frame arrives and ticks when the result is ready), the
+retargeting worker (Res-GP of the default synthetic operator, the constraint projection, the index finger
+constrained for the second half of the run), the 300 Hz filter and a
+:class:`~respilot.transport.sinks.ZenohCommandSink`, whose commands carry the frame's sequence number and
+send time. Latencies, per frame, to the first command that carries it:
+
+* ``median_ms`` / ``p99_ms``: glove message sent -> command published (the sender's and this process's
+  ``time.time()``, one system clock);
+* ``round_trip_median_ms`` / ``round_trip_p99_ms``: glove message sent -> command received back at the glove
+  (both on the glove's clock; one more hop);
+* ``grid_*``: the same with the loop on its fixed 300 Hz grid (``responsive=False``), for comparison.
+
+The peers talk over tcp/127.0.0.1 with scouting off. A frame that arrives while the worker is busy replaces
+the one waiting (``skipped_frames``).
 """
 
 from __future__ import annotations
 
+import functools
 import multiprocessing
 import threading
 import time
@@ -75,56 +84,55 @@ def _glove(port: int, angles: NDArray[np.float64], keypoints: NDArray[np.float64
         session.close()
 
 
-def bench_transport(context: BenchContext) -> dict[str, Any]:
-    from respilot.factory import build_pipeline, build_retargeter
+def _host_run(context: BenchContext, worker_kind: str, responsive: bool) -> dict[str, Any]:
+    """One two-process run; the latencies of every frame that reached a command."""
+    from respilot.bench.context import operator_calibration
+    from respilot.io.toggles import ScriptedToggles, ToggleEvent
+    from respilot.pipeline import Controller, LoopRunner, ProcessWorker, ThreadedWorker
     from respilot.pipeline.controller import Command
     from respilot.transport.session import free_tcp_port, loopback_options, open_session
-    from respilot.transport.sinks import ZenohCommandSink
+    from respilot.transport.sinks import ZenohCommandSink, frame_origin_from
     from respilot.transport.sources import ZenohFrameSource
 
     hand = context.hand
-    pipeline = build_pipeline(build_retargeter("hkvm", hand))
+    calibration = operator_calibration(context)
     frames = [context.frames[i % len(context.frames)] for i in range(N_FRAMES)]
-    if any(f.glove_angles_rad is None or f.keypoints_palm_m is None for f in frames):
-        raise ValueError("the transport benchmark needs frames with glove angles and keypoints")
     angles = np.stack([f.glove_angles_rad for f in frames])  # type: ignore[misc]
     keypoints = np.stack([f.keypoints_palm_m for f in frames])  # type: ignore[misc]
-    for frame in frames[:5]:  # warm the solver's caches and imports
-        pipeline.compute_desired_q(frame)
-    pipeline.reset()
-
+    recipe = functools.partial(_pipeline, hand, calibration)
+    worker: Any = ProcessWorker(recipe) if worker_kind == "process" else ThreadedWorker(recipe())
+    if worker_kind == "thread":
+        for frame in frames[:5]:  # warm the solver's caches and imports
+            worker.pipeline.compute_desired_q(frame)
+        worker.pipeline.reset()
     port = free_tcp_port()
     session = open_session(loopback_options(port, listen=True))
-    arrived = threading.Event()
-    source = ZenohFrameSource(session, ROBOT, on_frame=lambda _: arrived.set())
-    sink = ZenohCommandSink(session, ROBOT, hand.joint_names)
+    source = ZenohFrameSource(session, ROBOT)
+    controller = Controller(hand)
+    published: dict[int, float] = {}
+
+    class _Timed(ZenohCommandSink):
+        def write(self, command: Command, *, frame_seq: int | None = None, frame_sent_s: float | None = None) -> None:
+            super().write(command)
+            origin = self.frame_origin(command) if self.frame_origin is not None else None
+            if origin is not None and origin[0] not in published:
+                published[origin[0]] = time.time() - origin[1]
+
+    sink = _Timed(session, ROBOT, hand.joint_names, frame_origin=frame_origin_from(controller, source))
+    half_s = 0.5 * N_FRAMES / RATE_HZ
+    toggles = ScriptedToggles([ToggleEvent(half_s, "index", "bench")])  # the constraint on for the second half
     spawn = multiprocessing.get_context("spawn")
     parent_end, child_end = spawn.Pipe()
     glove = spawn.Process(target=_glove, args=(port, angles, keypoints, RATE_HZ, child_end), daemon=True)
-    pipeline_ms: list[float] = []
-    handled, last_seq = 0, -1
+    runner = LoopRunner(controller, worker, source, sink, toggles=toggles)
     glove.start()
     try:
-        deadline = time.monotonic() + TIMEOUT_S + N_FRAMES / RATE_HZ
-        while not parent_end.poll() and time.monotonic() < deadline:
-            if not arrived.wait(0.05):
-                continue
-            arrived.clear()
-            received = source.latest
-            if received is None or received.seq == last_seq:
-                continue
-            start = time.perf_counter()
-            result = pipeline.compute_desired_q(received.frame)
-            command = Command(time.monotonic(), result.q_c, result.status, result.message, result.q_c, result.constrained)
-            sink.write(command, frame_seq=received.seq, frame_sent_s=received.t_sent_s)
-            pipeline_ms.append((time.perf_counter() - start) * 1e3)
-            handled += 1
-            last_seq = received.seq
-        if not parent_end.poll(5.0):
+        stats = runner.run(duration_s=N_FRAMES / RATE_HZ + 3.0, realtime=True, responsive=responsive, keep_results=True)
+        if not parent_end.poll(TIMEOUT_S):
             raise RuntimeError("the glove process did not report within the time limit")
         report = parent_end.recv()
     finally:
-        sink.close()
+        worker.close()
         source.close()
         session.close()
         glove.join(10.0)
@@ -132,21 +140,59 @@ def bench_transport(context: BenchContext) -> dict[str, Any]:
             glove.kill()
     if "error" in report:
         raise RuntimeError(f"transport benchmark: {report['error']}")
-    latencies = np.asarray(report["latencies_ms"], dtype=np.float64)
-    if latencies.size == 0:
-        raise RuntimeError("transport benchmark: no command came back")
+    first_back: dict[int, float] = {}
+    for seq, latency_ms in zip(report["frame_seqs"], report["latencies_ms"], strict=True):
+        if seq >= 0 and np.isfinite(latency_ms):  # commands before the first frame carry no frame
+            first_back.setdefault(seq, latency_ms)
     return {
-        **latency_stats(latencies),
-        "pipeline_median_ms": float(np.median(pipeline_ms)),
-        "rate_hz": RATE_HZ,
-        "frames_sent": int(report["sent"]),
-        "frames_received": source.received,
-        "commands_returned": int(latencies.size),
-        "skipped_frames": source.received - handled,
+        "one_way_ms": np.array(list(published.values())) * 1e3,
+        "round_trip_ms": np.array(list(first_back.values())),
+        "pipeline_ms": np.array([r.timings.total_ms for r in stats.results]),
+        "constrained_frames": sum(1 for r in stats.results if r.constrained),
+        "sent": int(report["sent"]),
+        "received": source.received,
+        "handled": stats.frames,
         "late_sends": int(report["late_sends"]),
         "malformed": source.malformed,
-        "clock": "time.time() of the glove process (send and receipt both there)",
-        "method": "hkvm",
+        "ticks": stats.ticks,
+    }
+
+
+def _pipeline(hand: Any, calibration: Any) -> Any:
+    from respilot.factory import build_pipeline, build_retargeter
+
+    return build_pipeline(build_retargeter("resgp", hand, calibration=calibration))
+
+
+def bench_transport(context: BenchContext, worker: str = "process") -> dict[str, Any]:
+    if any(f.glove_angles_rad is None or f.keypoints_palm_m is None for f in context.frames):
+        raise ValueError("the transport benchmark needs frames with glove angles and keypoints")
+    live = _host_run(context, worker, responsive=True)
+    grid = _host_run(context, worker, responsive=False)
+    if live["one_way_ms"].size == 0 or live["round_trip_ms"].size == 0:
+        raise RuntimeError("transport benchmark: no command came back")
+    stats = latency_stats(live["one_way_ms"])
+    trip = latency_stats(live["round_trip_ms"])
+    return {
+        **stats,
+        "round_trip_median_ms": trip["median_ms"],
+        "round_trip_p99_ms": trip["p99_ms"],
+        "grid_median_ms": float(np.median(grid["one_way_ms"])),
+        "grid_p99_ms": float(np.percentile(grid["one_way_ms"], 99)),
+        "pipeline_median_ms": float(np.median(live["pipeline_ms"])),
+        "pipeline_p99_ms": float(np.percentile(live["pipeline_ms"], 99)),
+        "rate_hz": RATE_HZ,
+        "frames_sent": live["sent"],
+        "frames_received": live["received"],
+        "frames_with_command": int(stats["n"]),
+        "constrained_frames": live["constrained_frames"],
+        "skipped_frames": live["received"] - live["handled"],
+        "late_sends": live["late_sends"],
+        "malformed": live["malformed"],
+        "clock": "time.time() (one system clock: sender and host on this machine)",
+        "method": "resgp + constraint projection",
+        "worker": worker,
+        "loop": "LoopRunner responsive at 300 Hz (grid_*: the fixed grid)",
     }
 
 

@@ -199,7 +199,9 @@ def _run_live(args: argparse.Namespace, hand: Any, method: str, pipeline: Any) -
     """Frames and toggles from Zenoh (``respilot/<robot>/...``), on the wall clock for ``--duration`` seconds."""
     from respilot.cli.network import open_network_session
     from respilot.pipeline import Controller, ControllerConfig, FanOutSink, LoopRunner, Pipeline, RecordingSink
+    from respilot.transport.sinks import ZenohStatusPublisher
     from respilot.transport.sources import ZenohFrameSource, ZenohToggleSource
+    from respilot.transport.status import StatusMonitor, print_status
 
     session = open_network_session(args)
     try:
@@ -220,6 +222,8 @@ def _run_live(args: argparse.Namespace, hand: Any, method: str, pipeline: Any) -
             sink = FanOutSink(sink, recorder)
         config = ControllerConfig(control_rate_hz=args.rate, max_joint_speed_rad_s=args.speed_limit)
         controller = Controller(hand, config)
+        status = ZenohStatusPublisher(session, args.robot)
+        listeners = [print_status(), status.publish] + ([recorder.write_status] if recorder is not None else [])
         if args.publish:
             from respilot.transport.sinks import ZenohCommandSink, frame_origin_from
 
@@ -230,6 +234,7 @@ def _run_live(args: argparse.Namespace, hand: Any, method: str, pipeline: Any) -
             sink = FanOutSink(sink, publisher)
             ros = f" and as sensor_msgs/JointState on {publisher.joint_state_key}" if topic else ""
             print(f"publishing commands on {publisher.key_expr}{ros}", file=sys.stderr, flush=True)
+        sink = FanOutSink(sink, StatusMonitor(frames, listeners))  # after the recorder: it stamps at the tick's time
         runner = LoopRunner(
             controller,
             pipeline,
@@ -240,12 +245,13 @@ def _run_live(args: argparse.Namespace, hand: Any, method: str, pipeline: Any) -
             on_frame=None if recorder is None else recorder.write_frame,
         )
         try:
-            stats = runner.run(duration_s=args.duration, realtime=True)
+            stats = runner.run(duration_s=args.duration, realtime=True, responsive=not args.fixed_grid)
         finally:
             for toggle_source in toggles:
                 toggle_source.close()
             if not isinstance(pipeline, Pipeline):
                 pipeline.close()
+            status.close()
         print(f"{frames.received} frames received ({frames.malformed} malformed), source {frames.status}")
         _report(args, method, stats, 0)
         return 0
@@ -356,6 +362,12 @@ def register(commands: argparse._SubParsersAction) -> None:  # type: ignore[type
         default="",
         metavar="TOPIC",
         help="with --publish: also publish sensor_msgs/JointState on this ROS 2 topic's rmw_zenoh key (e.g. joint_states)",
+    )
+    teleop.add_argument(
+        "--fixed-grid",
+        action="store_true",
+        help="with --source zenoh (no --sim): tick only on the 300 Hz grid; by default the loop also ticks as soon as a "
+        "frame's result is ready, so a frame reaches the robot about a solve later instead of up to two periods later",
     )
     add_network_options(teleop)
     teleop.add_argument(

@@ -97,8 +97,10 @@ class Controller:
         self._latest = result
         self._received_s = received_s
 
-    def tick(self, now_s: float) -> Command:
-        """One control tick at control-clock time ``now_s``."""
+    def tick(self, now_s: float, *, periods: float = 1.0) -> Command:
+        """One control tick at control-clock time ``now_s``; ``periods``: how many control periods it spans
+        (1 on the fixed grid; less for a tick a new result brought forward, see
+        :class:`~respilot.pipeline.loop.LoopRunner`'s ``responsive``), for the filter and the speed limit."""
         if self._received_s is None or now_s - self._received_s > self.config.stale_timeout_s:
             waited = "no frame yet" if self._received_s is None else f"no frame for {now_s - self._received_s:.3f} s"
             return Command(
@@ -109,9 +111,10 @@ class Controller:
                 *self._latest_fields(),
             )
         previous = self.filter.value
-        target = self.filter.tick(self._latest_q_c)
+        target = self.filter.tick(self._latest_q_c, periods)
         if self._max_step is not None:
-            target = previous + np.clip(target - previous, -self._max_step, self._max_step)
+            step = self._max_step * periods
+            target = previous + np.clip(target - previous, -step, step)
             self.filter.reset(target)
         target = self.hand.clip(target)
         status, message = Status.CONVERGED, ""

@@ -42,9 +42,18 @@ class ExponentialFilter:
         """The current q_target (a copy)."""
         return self._value.copy()
 
-    def tick(self, q_c: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Advance one control tick toward ``q_c``; returns the new q_target."""
-        self._value += self.alpha * (q_c - self._value)
+    def tick(self, q_c: NDArray[np.float64], periods: float = 1.0) -> NDArray[np.float64]:
+        """Advance toward ``q_c`` by one control tick, or by ``periods`` control periods (a tick that came
+        early or late, in a loop that ticks when a result arrives): the weight is then
+        ``1 - (1 - alpha) ** periods``, so the filter keeps its time constant in wall-clock time. Returns the
+        new q_target."""
+        if periods == 1.0:
+            alpha = self.alpha
+        elif np.isfinite(periods) and periods >= 0.0:
+            alpha = 1.0 - (1.0 - self.alpha) ** periods
+        else:
+            raise ConfigError(f"a filter tick spans a non-negative number of periods, got {periods}")
+        self._value += alpha * (q_c - self._value)
         return self._value.copy()
 
     def hold(self) -> NDArray[np.float64]:

@@ -17,6 +17,8 @@ the pipeline's own errors come back as held results. How late each tick fired (w
 
 from __future__ import annotations
 
+import math
+import threading
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -141,77 +143,160 @@ class LoopRunner:
         return (ThreadedWorker(self.pipeline) if realtime else InlineWorker(self.pipeline)), True
 
     def run(
-        self, *, duration_s: float | None = None, max_ticks: int | None = None, realtime: bool = True, keep_results: bool = True
+        self,
+        *,
+        duration_s: float | None = None,
+        max_ticks: int | None = None,
+        realtime: bool = True,
+        keep_results: bool = True,
+        responsive: bool = False,
     ) -> RunStats:
-        """Run until ``duration_s`` of control time or ``max_ticks`` ticks (at least one must be given)."""
+        """Run until ``duration_s`` of control time or ``max_ticks`` ticks (at least one must be given).
+
+        ``responsive`` (wall clock only): instead of sleeping to the next tick, the loop also wakes when a
+        frame arrives (a source with ``set_wakeup``, e.g. the Zenoh frame source) and when the worker has a
+        result (:class:`~respilot.pipeline.worker.ThreadedWorker`, ``ProcessWorker``), hands the frame over at
+        once and ticks as soon as the result is there; the next tick follows one period later. A frame then
+        reaches the command in about a solve's time instead of up to two control periods later. Ticks are
+        no longer evenly spaced, so each one tells the filter how many periods it spans (the filter keeps
+        its time constant); a sink that needs even ticks (the simulated hand) wants the fixed grid.
+        """
         if duration_s is None and max_ticks is None:
             raise ValueError("give duration_s or max_ticks")
         ticks = max_ticks if max_ticks is not None else round(float(duration_s or 0.0) * self.rate_hz)
-        period = 1.0 / self.rate_hz
         stats = RunStats()
         worker, owned = self._worker(realtime)
-        pending: list[ToggleEvent] = []
-        last_frame: HandFrame | None = None
-        start = self.clock() if realtime else 0.0
+        state = _RunState(worker, stats, keep_results)
         try:
-            for k in range(ticks):
-                now = k * period
-                if realtime:
-                    delay = start + now - self.clock()
-                    if delay > 0:
-                        self.sleep(delay)
-                    late_s = self.clock() - (start + now)
-                    stats.tick_late.add(late_s * 1e3)
-                    if late_s > period:
-                        stats.late_ticks += 1
-                for source in self.toggles:
-                    try:
-                        # a live source (keys, pedal) stamps events on the wall clock, a script on control time
-                        live = realtime and getattr(source, "live", False)
-                        pending.extend(source.poll(self.clock() if live else now))
-                    except Exception as error:
-                        stats.error("toggles", now, error)
-                try:
-                    frame = self.source.poll(now)
-                except Exception as error:
-                    stats.error("source", now, error)
-                    frame = None
-                if frame is not None and frame is not last_frame:
-                    last_frame = frame
-                    worker.submit(frame, pending, now)
-                    stats.submitted_frames += 1
-                    pending = []
-                    if self.on_frame is not None:
-                        try:
-                            self.on_frame(frame)
-                        except Exception as error:
-                            stats.error("on_frame", now, error)
-                output = worker.poll()
-                if output is not None:
-                    self.controller.update(output.result, received_s=output.received_s)
-                    stats.frames += 1
-                    if keep_results:
-                        stats.results.append(output.result)
-                    if self.on_result is not None:
-                        try:
-                            self.on_result(output.result)
-                        except Exception as error:
-                            stats.error("on_result", now, error)
-                try:
-                    self.sink.write(self.controller.tick(now))
-                except RunStopped as error:  # the sink cannot go on (a simulation gone unstable): end the run
-                    stats.error("sink", now, error)
-                    stats.stopped = f"t={now:.3f} s: {error}"
-                    stats.ticks += 1
-                    break
-                except Exception as error:
-                    stats.error("sink", now, error)
-                stats.ticks += 1
+            if responsive and realtime:
+                self._run_responsive(state, math.inf if max_ticks is None else max_ticks, duration_s)
+            else:
+                self._run_grid(state, ticks, realtime)
         finally:
             stats.dropped_frames = worker.dropped_frames
             for message in worker.errors:
                 stats.error("worker", stats.ticks / self.rate_hz, RuntimeError(message))
+            for part in (self.source, worker):
+                if hasattr(part, "set_wakeup"):
+                    part.set_wakeup(None)
             if owned:
                 worker.close()
             self.sink.close()
         return stats
+
+    def _run_grid(self, state: _RunState, ticks: int, realtime: bool) -> None:
+        period = 1.0 / self.rate_hz
+        stats = state.stats
+        start = self.clock() if realtime else 0.0
+        for k in range(ticks):
+            now = k * period
+            if realtime:
+                delay = start + now - self.clock()
+                if delay > 0:
+                    self.sleep(delay)
+                late_s = self.clock() - (start + now)
+                stats.tick_late.add(late_s * 1e3)
+                if late_s > period:
+                    stats.late_ticks += 1
+            self._take_inputs(state, now, realtime)
+            self._take_result(state, now)
+            if not self._emit(state, now, 1.0):
+                break
+
+    def _run_responsive(self, state: _RunState, ticks: float, duration_s: float | None) -> None:
+        period = 1.0 / self.rate_hz
+        stats = state.stats
+        wake = threading.Event()
+        for part in (self.source, state.worker):
+            if hasattr(part, "set_wakeup"):
+                part.set_wakeup(wake.set)
+        end_s = math.inf if duration_s is None else float(duration_s)
+        start = self.clock()
+        next_tick, last_tick = 0.0, -period
+        while stats.ticks < ticks:
+            now = self.clock() - start
+            if now >= end_s:
+                break
+            if now < next_tick:
+                wake.wait(min(next_tick, end_s) - now)
+                now = self.clock() - start
+                if now >= end_s:
+                    break
+            wake.clear()
+            self._take_inputs(state, now, True)
+            result = self._take_result(state, now)
+            if now >= next_tick:
+                late_s = now - next_tick
+                stats.tick_late.add(late_s * 1e3)
+                if late_s > period:
+                    stats.late_ticks += 1
+            elif not result:
+                continue
+            if not self._emit(state, now, (now - last_tick) / period):
+                break
+            next_tick, last_tick = now + period, now
+
+    def _take_inputs(self, state: _RunState, now: float, realtime: bool) -> None:
+        """Toggle events, and the newest frame to the worker if it is new."""
+        for source in self.toggles:
+            try:
+                # a live source (keys, pedal) stamps events on the wall clock, a script on control time
+                live = realtime and getattr(source, "live", False)
+                state.pending.extend(source.poll(self.clock() if live else now))
+            except Exception as error:
+                state.stats.error("toggles", now, error)
+        try:
+            frame = self.source.poll(now)
+        except Exception as error:
+            state.stats.error("source", now, error)
+            frame = None
+        if frame is not None and frame is not state.last_frame:
+            state.last_frame = frame
+            state.worker.submit(frame, state.pending, now)
+            state.stats.submitted_frames += 1
+            state.pending = []
+            if self.on_frame is not None:
+                try:
+                    self.on_frame(frame)
+                except Exception as error:
+                    state.stats.error("on_frame", now, error)
+
+    def _take_result(self, state: _RunState, now: float) -> bool:
+        """The worker's newest result to the controller; whether there was one."""
+        output = state.worker.poll()
+        if output is None:
+            return False
+        self.controller.update(output.result, received_s=output.received_s)
+        state.stats.frames += 1
+        if state.keep_results:
+            state.stats.results.append(output.result)
+        if self.on_result is not None:
+            try:
+                self.on_result(output.result)
+            except Exception as error:
+                state.stats.error("on_result", now, error)
+        return True
+
+    def _emit(self, state: _RunState, now: float, periods: float) -> bool:
+        """One controller tick to the sink; False when the sink stopped the run."""
+        stats = state.stats
+        try:
+            self.sink.write(self.controller.tick(now, periods=periods))
+        except RunStopped as error:  # the sink cannot go on (a simulation gone unstable): end the run
+            stats.error("sink", now, error)
+            stats.stopped = f"t={now:.3f} s: {error}"
+            stats.ticks += 1
+            return False
+        except Exception as error:
+            stats.error("sink", now, error)
+        stats.ticks += 1
+        return True
+
+
+@dataclass
+class _RunState:
+    worker: RetargetingWorker
+    stats: RunStats
+    keep_results: bool
+    pending: list[ToggleEvent] = field(default_factory=list)
+    last_frame: HandFrame | None = None

@@ -15,6 +15,7 @@ the last command and reports the input stale.
 from __future__ import annotations
 
 import multiprocessing
+import threading
 from collections.abc import Callable, Sequence
 from multiprocessing.connection import Connection
 from typing import Any
@@ -72,6 +73,9 @@ class ProcessWorker(RetargetingWorker):
         self._waiting: tuple[HandFrame, list[ToggleEvent], float] | None = None
         self._dead = False
         self._closed = False
+        self._wakeup: Callable[[], None] | None = None
+        self._watcher: threading.Thread | None = None
+        self._polled = threading.Event()
         if not self._connection.poll(start_timeout_s):
             self._process.kill()
             raise WorkerStartError(f"the retargeting worker process did not build its pipeline within {start_timeout_s:g} s")
@@ -79,6 +83,25 @@ class ProcessWorker(RetargetingWorker):
         if kind != "ready":
             self._process.join(5.0)
             raise WorkerStartError(f"the retargeting worker process could not build its pipeline: {detail}")
+
+    def set_wakeup(self, callback: Callable[[], None] | None) -> None:
+        """Call ``callback`` when a result is waiting to be polled (a watcher thread waits on the pipe)."""
+        self._wakeup = callback
+        if callback is not None and (self._watcher is None or not self._watcher.is_alive()):
+            self._watcher = threading.Thread(target=self._watch, name="respilot-worker-watch", daemon=True)
+            self._watcher.start()
+
+    def _watch(self) -> None:
+        while not self._closed and not self._dead and self._wakeup is not None:
+            try:
+                readable = self._connection.poll(0.05)
+            except (EOFError, OSError, ValueError):
+                return
+            wakeup = self._wakeup
+            if readable and wakeup is not None:
+                wakeup()
+                self._polled.wait(0.05)  # until the loop has taken it, so one result wakes it once
+                self._polled.clear()
 
     def _receive_or_fail(self) -> tuple[str, Any]:
         try:
@@ -120,6 +143,8 @@ class ProcessWorker(RetargetingWorker):
         except (EOFError, OSError) as error:
             self._died(f"the retargeting worker process stopped answering ({error!r})")
             return newest
+        if newest is not None:
+            self._polled.set()
         if not self._busy and self._waiting is not None:
             frame, toggles, received_s = self._waiting
             self._waiting = None

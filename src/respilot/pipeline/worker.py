@@ -19,7 +19,7 @@ import sys
 import threading
 import time
 from abc import ABC, abstractmethod
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import NamedTuple
 
 from respilot.frames import HandFrame
@@ -77,6 +77,10 @@ class RetargetingWorker(ABC):
     def poll(self) -> WorkerOutput | None:
         """The newest result finished since the last poll, or None."""
 
+    def set_wakeup(self, callback: Callable[[], None] | None) -> None:  # noqa: B027 (inline: results are ready at once)
+        """Call ``callback`` (from any thread) whenever a result becomes ready; None stops it. The responsive
+        control loop waits on it instead of sleeping to its next tick."""
+
     def close(self) -> None:  # noqa: B027 (a no-op unless the worker has something to stop)
         """Stop the worker (a no-op for the inline one)."""
 
@@ -119,6 +123,7 @@ class ThreadedWorker(RetargetingWorker):
         self._ready: WorkerOutput | None = None
         self._stop = False
         self._working = False
+        self._wakeup: Callable[[], None] | None = None
         self._previous_interval = sys.getswitchinterval()
         if switch_interval_s is not None:
             sys.setswitchinterval(switch_interval_s)
@@ -139,6 +144,10 @@ class ThreadedWorker(RetargetingWorker):
         with self._lock:
             ready, self._ready = self._ready, None
         return ready
+
+    def set_wakeup(self, callback: Callable[[], None] | None) -> None:
+        with self._lock:
+            self._wakeup = callback
 
     @property
     def busy(self) -> bool:
@@ -161,6 +170,9 @@ class ThreadedWorker(RetargetingWorker):
             with self._lock:
                 self._ready = output
                 self._working = False
+                wakeup = self._wakeup
+            if wakeup is not None:
+                wakeup()
 
     def close(self, timeout_s: float = 5.0) -> None:
         """Stop the thread (after the frame in progress) and restore the switch interval."""

@@ -200,6 +200,13 @@ class McapRecorder:
         self._put("/respilot/hand_frame", self._stamp_ns(at_s), msg)
         self._maybe_flush()
 
+    def write_status(self, component: str, status: str, message: str = "") -> None:
+        """A component's status change (a :class:`~respilot.transport.status.StatusMonitor` listener:
+        ``frame_source`` stalled, ...) on ``/respilot/status`` at the latest control time."""
+        stamp_ns = self._stamp_ns(self._latest_s)
+        self._put("/respilot/status", stamp_ns, self._msg("respilot_msgs/msg/Status", stamp_ns, component, status, message))
+        self._maybe_flush()
+
     def write_sim_state(self, t_s: float, q_sim: NDArray[np.float64]) -> None:
         """The simulated hand's joint positions at control time ``t_s`` (``/respilot/q_sim``)."""
         stamp_ns = self._stamp_ns(t_s)

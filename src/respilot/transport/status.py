@@ -1,0 +1,92 @@
+"""Status changes of a live run, told as they happen: on ``respilot/<robot>/status``, on the terminal, in a recording.
+
+Where this sits: beside the command sinks of a live run (``respilot teleop --source ...``). Each control tick
+:class:`StatusMonitor` looks at two things and reports only when one changes:
+
+* the frame source's ``status`` (``waiting``, ``live``, ``stalled``, ``disconnected``; component
+  ``frame_source``), with why when it has a reason (the newest decoding error, the disconnect reason);
+* the command's status (``converged``, ``stale`` while the input has stopped and the command is held,
+  ``held``, ``infeasible``, ...; component ``command``), with its message.
+
+So a glove that disconnects mid-run shows up at once as ``frame_source: stalled`` (or ``disconnected``) and,
+after the controller's stale timeout, ``command: stale``, while the last safe command is held; both go to
+every listener given (a :class:`~respilot.transport.sinks.ZenohStatusPublisher`, a printer, a recorder).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from typing import Any
+
+from respilot.pipeline.controller import Command
+
+__all__ = ["StatusListener", "StatusMonitor", "print_status"]
+
+StatusListener = Callable[[str, str, str], None]
+"""Called with ``(component, status, message)`` on each change."""
+
+
+def print_status(stream: Any = None) -> StatusListener:
+    """A listener that prints each change as one line (to ``stream``, default stderr)."""
+    import sys
+
+    out = sys.stderr if stream is None else stream
+
+    def listener(component: str, status: str, message: str) -> None:
+        print(f"[{time.strftime('%H:%M:%S')}] {component}: {status}" + (f" ({message})" if message else ""), file=out, flush=True)
+
+    return listener
+
+
+class StatusMonitor:
+    """A command sink (``write``/``close``) that reports status changes of the source and the command.
+
+    Args:
+        source: the frame source (anything with a ``status`` attribute; ``last_error`` and
+            ``disconnect_reason`` are read when present).
+        listeners: where changes go; a listener that raises is dropped from this run (counted in ``errors``).
+    """
+
+    def __init__(self, source: Any, listeners: Sequence[StatusListener]) -> None:
+        self.source = source
+        self.listeners = list(listeners)
+        self.errors = 0
+        self.changes: list[tuple[float, str, str, str]] = []
+        self._last: dict[str, str] = {}
+
+    def _tell(self, component: str, status: str, message: str) -> None:
+        if self._last.get(component) == status:
+            return
+        self._last[component] = status
+        self.changes.append((time.time(), component, status, message))
+        for listener in list(self.listeners):
+            try:
+                listener(component, status, message)
+            except Exception:
+                self.errors += 1
+                self.listeners.remove(listener)
+
+    def check_source(self) -> None:
+        """Report the frame source's status if it changed."""
+        status = str(getattr(self.source, "status", "live"))
+        reason = ""
+        if status == "disconnected":
+            reason = str(getattr(self.source, "disconnect_reason", ""))
+        elif status == "stalled":
+            timeout = getattr(self.source, "stall_timeout_s", None)
+            reason = f"no frame for more than {timeout:g} s" if timeout is not None else ""
+        if status in ("stalled", "disconnected") and getattr(self.source, "last_error", ""):
+            reason = (
+                f"{reason}; last bad message: {self.source.last_error}"
+                if reason
+                else f"last bad message: {self.source.last_error}"
+            )
+        self._tell("frame_source", status, reason)
+
+    def write(self, command: Command) -> None:
+        self.check_source()
+        self._tell("command", str(command.status), command.message if str(command.status) != "converged" else "")
+
+    def close(self) -> None:
+        self.check_source()
