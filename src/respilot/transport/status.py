@@ -76,12 +76,9 @@ class StatusMonitor:
         elif status == "stalled":
             timeout = getattr(self.source, "stall_timeout_s", None)
             reason = f"no frame for more than {timeout:g} s" if timeout is not None else ""
-        if status in ("stalled", "disconnected") and getattr(self.source, "last_error", ""):
-            reason = (
-                f"{reason}; last bad message: {self.source.last_error}"
-                if reason
-                else f"last bad message: {self.source.last_error}"
-            )
+        last_error = str(getattr(self.source, "last_error", ""))
+        if status in ("stalled", "disconnected") and last_error:
+            reason = f"{reason}; last bad message: {last_error}" if reason else f"last bad message: {last_error}"
         self._tell("frame_source", status, reason)
 
     def write(self, command: Command) -> None:
