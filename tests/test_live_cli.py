@@ -45,7 +45,9 @@ def test_teleop_from_a_replay_over_zenoh(tmp_path: Path, capsys: pytest.CaptureF
 
     listener = open_session(SessionOptions(connect=(endpoint,), multicast_scouting=False, gossip_scouting=False))
     received: dict[str, list[bytes]] = {"command": [], "joint_state": []}
+    tokens: list[str] = []
     subscribers = [
+        listener.liveliness().declare_subscriber("@ros2_lv/0/**", lambda s: tokens.append(str(s.key_expr))),
         listener.declare_subscriber(command_key("allegro_right"), lambda s: received["command"].append(s.payload.to_bytes())),
         listener.declare_subscriber(
             joint_state_key("joint_states"), lambda s: received["joint_state"].append(s.payload.to_bytes())
@@ -83,6 +85,15 @@ def test_teleop_from_a_replay_over_zenoh(tmp_path: Path, capsys: pytest.CaptureF
         assert len(received["command"]) > 1000 and len(received["joint_state"]) > 1000
         state = decode_joint_state(received["joint_state"][-1])
         assert state.names == tuple(commands.joint_names) and np.allclose(state.position_rad, commands.q[-1])
+        # the ROS 2 graph learns of node /respilot publishing /joint_states (rmw_zenoh's liveliness tokens)
+        from respilot.transport.keys import JOINT_STATE_TYPE_HASH
+        from respilot.transport.ros2_graph import parse_token
+
+        entities = [parse_token(token) for token in tokens]
+        assert {(e.kind, e.node_name) for e in entities} >= {("NN", "respilot"), ("MP", "respilot")}
+        publisher = next(e for e in entities if e.kind == "MP")
+        assert publisher.topic == "/joint_states" and publisher.type_name == "sensor_msgs::msg::dds_::JointState_"
+        assert publisher.type_hash == JOINT_STATE_TYPE_HASH
         # the glove went away after 1.5 s: the source is reported stalled, the command held (stale) from then on
         err = captured.err
         assert "frame_source: live" in err and "frame_source: stalled" in err and "command: stale" in err

@@ -22,9 +22,18 @@ from respilot.errors import InvalidInputError
 from respilot.frames import HandFrame
 from respilot.io.toggle_events import ToggleEvent
 from respilot.pipeline.controller import Command
-from respilot.transport.keys import JOINT_STATE_TYPE_HASH, command_key, hand_frame_key, joint_state_key, status_key, toggle_key
+from respilot.transport.keys import (
+    JOINT_STATE_TYPE,
+    JOINT_STATE_TYPE_HASH,
+    command_key,
+    hand_frame_key,
+    joint_state_key,
+    status_key,
+    toggle_key,
+)
 from respilot.transport.messages import StatusMessage, command_message, encode_message, hand_frame_message, toggle_message
 from respilot.transport.ros2 import GID_SIZE, encode_joint_state, rmw_attachment
+from respilot.transport.ros2_graph import Ros2GraphPresence
 
 __all__ = [
     "ZenohCommandSink",
@@ -84,6 +93,8 @@ class ZenohCommandSink(_Publishing):
         stamp_offset_s: added to the command time for the JointState stamp.
         frame_origin: the frame behind a command when ``write`` is not told.
         block: block the publisher when congested instead of dropping (tests that count every command).
+        announce: with ``joint_state_topic``, declare node ``/respilot`` and its publisher to the ROS 2 graph
+            (rmw_zenoh liveliness tokens, :mod:`respilot.transport.ros2_graph`), so ``ros2 topic list`` shows it.
     """
 
     def __init__(
@@ -98,6 +109,7 @@ class ZenohCommandSink(_Publishing):
         stamp_offset_s: float = 0.0,
         frame_origin: FrameOrigin | None = None,
         block: bool = False,
+        announce: bool = True,
     ) -> None:
         self.joint_names = tuple(joint_names)
         self.key_expr = command_key(robot)
@@ -113,6 +125,16 @@ class ZenohCommandSink(_Publishing):
             None if self.joint_state_key is None else _publisher(session, self.joint_state_key, block=block)
         )
         self._publishers = tuple(p for p in (self.publisher, self.joint_state_publisher) if p is not None)
+        self.graph: Ros2GraphPresence | None = None
+        if joint_state_topic is not None and announce:
+            self.graph = Ros2GraphPresence(session, domain_id=domain_id)
+            self.graph.add_publisher(joint_state_topic, JOINT_STATE_TYPE, type_hash)
+
+    def close(self) -> None:
+        """Undeclare the publishers and the ROS 2 graph tokens (the session stays open); idempotent."""
+        super().close()
+        if self.graph is not None:
+            self.graph.close()
 
     def write(self, command: Command, *, frame_seq: int | None = None, frame_sent_s: float | None = None) -> None:
         """Publish ``command``; ``frame_seq``/``frame_sent_s`` name its frame (else ``frame_origin`` is asked)."""
