@@ -18,7 +18,7 @@ tokens the way rmw_zenoh does, not yet against a running ROS 2 graph.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 from respilot.errors import InvalidInputError
@@ -67,8 +67,8 @@ def parse_token(key_expr: str) -> Ros2Entity:
         return entity
     if len(parts) != 13:
         raise InvalidInputError(f"liveliness token {key_expr!r}: a {kind} token has 13 chunks, this has {len(parts)}")
-    return Ros2Entity(
-        *(getattr(entity, f) for f in ("domain_id", "zid", "node_id", "entity_id", "kind", "enclave", "namespace", "node_name")),
+    return replace(
+        entity,
         topic=parts[9].replace("%", "/"),
         type_name=parts[10].replace("%", "/"),
         type_hash=parts[11],
