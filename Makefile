@@ -6,7 +6,10 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.respilot-installed
 
-.PHONY: demo test lint bench evaluate clean
+TRACK_VENV ?= .venv-track
+TRACK_STAMP := $(TRACK_VENV)/.respilot-track-installed
+
+.PHONY: demo test lint bench evaluate clean track-env
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -14,13 +17,26 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install --quiet -e ".[dev,learning]"
 	touch $(STAMP)
 
+# The camera tracker's own environment (MediaPipe 0.10.21 needs numpy<2 and protobuf<5; respilot needs numpy>=2).
+# mediapipe goes in without its declared dependencies: requirements-track.txt lists the ones its hand tracking
+# imports, with the headless OpenCV in place of the GUI build it names (no libGL needed).
+$(TRACK_STAMP): requirements-track.txt
+	test -x $(TRACK_VENV)/bin/python || $(PYTHON) -m venv $(TRACK_VENV)
+	$(TRACK_VENV)/bin/python -m pip install --quiet --upgrade pip
+	$(TRACK_VENV)/bin/python -m pip install --quiet -r requirements-track.txt
+	$(TRACK_VENV)/bin/python -m pip install --quiet --no-deps mediapipe==0.10.21
+	$(TRACK_VENV)/bin/python -c "import cv2, mediapipe; mediapipe.solutions.hands.Hands(max_num_hands=1).close()"
+	touch $(TRACK_STAMP)
+
+track-env: $(TRACK_STAMP)
+
 demo: $(STAMP)
 	$(BIN)/respilot demo --out build/demo
 
 bench: $(STAMP)
 	$(BIN)/respilot bench --json build/bench.json
 
-test: $(STAMP)
+test: $(STAMP) $(TRACK_STAMP)
 	$(BIN)/python -m pytest -q
 
 lint: $(STAMP)
@@ -33,4 +49,4 @@ evaluate: $(STAMP)
 	$(BIN)/respilot evaluate qualitative --out build/evaluation/qualitative.png
 
 clean:
-	rm -rf $(VENV) build .pytest_cache .mypy_cache .ruff_cache
+	rm -rf $(VENV) $(TRACK_VENV) build .pytest_cache .mypy_cache .ruff_cache

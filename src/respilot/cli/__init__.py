@@ -12,6 +12,7 @@
     respilot evaluate tasks [--out DIR] [--methods ...] [--tasks ...] [--video mp4|png|none]
     respilot export RUN.mcap [--out RUN.h5]
     respilot replay SESSION.npz [--robot NAME] [--connect ENDPOINT]    (then: teleop --source zenoh --duration S)
+    respilot track (--camera N | --video FILE) [--mirrored] [--side auto|right|left] [--out REC.npz] [--no-publish]
     respilot demo [--out build/demo] [--quick]
     respilot hands | respilot presets
 
@@ -26,7 +27,7 @@ import sys
 from collections.abc import Sequence
 
 from respilot import __version__
-from respilot.cli import bench, calibrate, demo, evaluate, export, poses, replay, retarget, teleop
+from respilot.cli import bench, calibrate, demo, evaluate, export, poses, replay, retarget, teleop, track
 from respilot.errors import RespilotError
 
 __all__ = ["build_parser", "main"]
@@ -56,7 +57,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="respilot", description="Retarget a human hand to a robot hand (ResPilot).")
     parser.add_argument("--version", action="version", version=f"respilot {__version__}")
     commands = parser.add_subparsers(dest="command", required=True)
-    for module in (bench, retarget, calibrate, poses, teleop, replay, evaluate, export, demo):
+    for module in (bench, retarget, calibrate, poses, teleop, replay, track, evaluate, export, demo):
         module.register(commands)
     commands.add_parser("hands", help="list the built-in robot hands").set_defaults(run=_run_hands)
     commands.add_parser("presets", help="list the shipped presets (--preset NAME)").set_defaults(run=_run_presets)
