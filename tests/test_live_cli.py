@@ -121,5 +121,5 @@ def test_teleop_source_zenoh_needs_a_duration_and_no_recording(tmp_path: Path, c
     assert main(["teleop", "--source", "zenoh", "--out", str(out)]) == 2
     assert "--source zenoh needs --duration SECONDS" in capsys.readouterr().err
     assert main(["teleop", "--source", "zenoh", "--duration", "1", "--recording", str(out), "--out", str(out)]) == 2
-    assert "--source zenoh reads frames from the network: drop --recording" in capsys.readouterr().err
+    assert "--source zenoh reads frames live: drop --recording" in capsys.readouterr().err
     assert not out.exists()

@@ -13,6 +13,7 @@
     respilot export RUN.mcap [--out RUN.h5]
     respilot replay SESSION.npz [--robot NAME] [--connect ENDPOINT]    (then: teleop --source zenoh --duration S)
     respilot track (--camera N | --video FILE) [--mirrored] [--side auto|right|left] [--out REC.npz] [--no-publish]
+    respilot glove-sim [--format ros2|jsonl|respilot] [--rate 120] [--duration S] [--side right|left] [--topic manus_glove_0]
     respilot demo [--out build/demo] [--quick]
     respilot hands | respilot presets
 
@@ -27,7 +28,7 @@ import sys
 from collections.abc import Sequence
 
 from respilot import __version__
-from respilot.cli import bench, calibrate, demo, evaluate, export, poses, replay, retarget, teleop, track
+from respilot.cli import bench, calibrate, demo, evaluate, export, glove_sim, poses, replay, retarget, teleop, track
 from respilot.errors import RespilotError
 
 __all__ = ["build_parser", "main"]
@@ -57,7 +58,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="respilot", description="Retarget a human hand to a robot hand (ResPilot).")
     parser.add_argument("--version", action="version", version=f"respilot {__version__}")
     commands = parser.add_subparsers(dest="command", required=True)
-    for module in (bench, retarget, calibrate, poses, teleop, replay, track, evaluate, export, demo):
+    for module in (bench, retarget, calibrate, poses, teleop, replay, track, glove_sim, evaluate, export, demo):
         module.register(commands)
     commands.add_parser("hands", help="list the built-in robot hands").set_defaults(run=_run_hands)
     commands.add_parser("presets", help="list the shipped presets (--preset NAME)").set_defaults(run=_run_presets)

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from respilot.cli.common import add_hand_options, check_calibration_use, load_hand
+from respilot.cli.glove_sim import LIVE_SOURCES, add_glove_options, build_live_source
 from respilot.cli.network import add_network_options
 from respilot.config.load import METHODS
 from respilot.errors import ConfigError, InvalidInputError, UnknownNameError
@@ -84,7 +85,7 @@ def run(args: argparse.Namespace) -> int:
 
     hand = load_hand(args)
     # a task's scripted operator comes with its calibration: Res-GP by default there too
-    scripted_task = args.sim and args.recording is None and args.source != "zenoh"
+    scripted_task = args.sim and args.recording is None and args.source == "recording"
     method = args.method or ("resgp" if args.calibration or scripted_task else "hkvm")
     check_calibration_use(method, args.calibration)
     if args.viewer:
@@ -96,12 +97,12 @@ def run(args: argparse.Namespace) -> int:
     if not (np.isfinite(args.distance) and args.distance > 0):
         raise ConfigError(f"--distance must be a positive distance in metres, got {args.distance}")
     _check_distance(hand, args.distance)
-    live = args.source == "zenoh"
+    live = args.source in LIVE_SOURCES
     if live:
         if args.recording is not None:
-            raise ConfigError("--source zenoh reads frames from the network: drop --recording")
+            raise ConfigError(f"--source {args.source} reads frames live: drop --recording")
         if args.duration is None or not args.duration > 0:
-            raise ConfigError("--source zenoh needs --duration SECONDS (how long to run)")
+            raise ConfigError(f"--source {args.source} needs --duration SECONDS (how long to run)")
         args.realtime = True
     elif args.recording is None and not args.sim:
         raise ConfigError(
@@ -200,18 +201,23 @@ def _run_live(args: argparse.Namespace, hand: Any, method: str, pipeline: Any) -
     from respilot.cli.network import open_network_session
     from respilot.pipeline import Controller, ControllerConfig, FanOutSink, LoopRunner, Pipeline, RecordingSink
     from respilot.transport.sinks import ZenohStatusPublisher
-    from respilot.transport.sources import ZenohFrameSource, ZenohToggleSource
+    from respilot.transport.sources import ZenohToggleSource
     from respilot.transport.status import StatusMonitor, print_status
 
     session = open_network_session(args)
     try:
-        frames = ZenohFrameSource(session, args.robot)
+        frames = build_live_source(args, session)
         toggles = _live_toggles(args, [ZenohToggleSource(session, args.robot)])
-        print(f"listening on {frames.key_expr} for {args.duration:g} s", file=sys.stderr, flush=True)
+        print(f"listening on {frames.description} for {args.duration:g} s", file=sys.stderr, flush=True)
+        status = ZenohStatusPublisher(session, args.robot)
+        monitor = StatusMonitor(frames, [print_status(), status.publish])
         if args.sim:
             from respilot.cli.teleop_sim import run_sim
 
-            return run_sim(args, hand, method, pipeline, frames, toggles, duration_s=args.duration)
+            try:
+                return run_sim(args, hand, method, pipeline, frames, toggles, duration_s=args.duration, monitor=monitor)
+            finally:
+                status.close()
         fingers = tuple(f for f in hand.fingertips if f != "thumb")
         sink: Any = RecordingSink(args.out, hand.joint_names, fingers=fingers)
         recorder = None
@@ -222,8 +228,8 @@ def _run_live(args: argparse.Namespace, hand: Any, method: str, pipeline: Any) -
             sink = FanOutSink(sink, recorder)
         config = ControllerConfig(control_rate_hz=args.rate, max_joint_speed_rad_s=args.speed_limit)
         controller = Controller(hand, config)
-        status = ZenohStatusPublisher(session, args.robot)
-        listeners = [print_status(), status.publish] + ([recorder.write_status] if recorder is not None else [])
+        if recorder is not None:
+            monitor.listeners.append(recorder.write_status)
         if args.publish:
             from respilot.transport.sinks import ZenohCommandSink, frame_origin_from
 
@@ -234,7 +240,7 @@ def _run_live(args: argparse.Namespace, hand: Any, method: str, pipeline: Any) -
             sink = FanOutSink(sink, publisher)
             ros = f" and as sensor_msgs/JointState on {publisher.joint_state_key}" if topic else ""
             print(f"publishing commands on {publisher.key_expr}{ros}", file=sys.stderr, flush=True)
-        sink = FanOutSink(sink, StatusMonitor(frames, listeners))  # after the recorder: it stamps at the tick's time
+        sink = FanOutSink(sink, monitor)  # after the recorder: it stamps at the tick's time
         runner = LoopRunner(
             controller,
             pipeline,
@@ -345,16 +351,18 @@ def register(commands: argparse._SubParsersAction) -> None:  # type: ignore[type
     )
     teleop.add_argument(
         "--source",
-        choices=("recording", "zenoh"),
+        choices=("recording", *LIVE_SOURCES),
         default="recording",
-        help="where frames come from: --recording (default) or Zenoh (respilot/<robot>/hand_frame and /toggle, on "
-        "the wall clock for --duration seconds; see respilot replay); needs respilot[net]",
+        help="where frames come from: --recording (default); zenoh (respilot/<robot>/hand_frame and /toggle, e.g. from "
+        "respilot replay, respilot track or your own publisher); manus-ros2 (a Manus glove's ROS 2 topic over Zenoh, "
+        "--manus-topic); manus-jsonl (a JSON-lines glove stream, --glove-stream). Live sources run on the wall clock for "
+        "--duration seconds (toggles still come from respilot/<robot>/toggle); needs respilot[net]",
     )
-    teleop.add_argument("--duration", type=float, help="with --source zenoh: how long to run [s]")
+    teleop.add_argument("--duration", type=float, help="with a live --source: how long to run [s]")
     teleop.add_argument(
         "--publish",
         action="store_true",
-        help="with --source zenoh: publish each command on respilot/<robot>/command (and as a ROS 2 JointState with "
+        help="with a live --source: publish each command on respilot/<robot>/command (and as a ROS 2 JointState with "
         "--joint-state-topic)",
     )
     teleop.add_argument(
@@ -366,10 +374,11 @@ def register(commands: argparse._SubParsersAction) -> None:  # type: ignore[type
     teleop.add_argument(
         "--fixed-grid",
         action="store_true",
-        help="with --source zenoh (no --sim): tick only on the 300 Hz grid; by default the loop also ticks as soon as a "
+        help="with a live --source (no --sim): tick only on the 300 Hz grid; by default the loop also ticks as soon as a "
         "frame's result is ready, so a frame reaches the robot about a solve later instead of up to two periods later",
     )
     add_network_options(teleop)
+    add_glove_options(teleop)
     teleop.add_argument(
         "--mcap",
         type=Path,

@@ -29,6 +29,7 @@ def run_sim(
     duration_s: float | None = None,
     t0: float = 0.0,
     bad: int = 0,
+    monitor: Any = None,
 ) -> int:
     from respilot.pipeline import Pipeline
     from respilot.sim.physics import SimParameters
@@ -57,6 +58,10 @@ def run_sim(
         fingers = tuple(f for f in hand.fingertips if f != "thumb")
         recorder = McapRecorder(args.mcap, hand.joint_names, fingers, side=args.side)
         observers.append(_Recording(recorder))
+    if monitor is not None:  # a live source: its status changes (and the command's) told as they happen
+        if recorder is not None:
+            monitor.listeners.append(recorder.write_status)
+        observers.append(_Monitoring(monitor))
     script_duration = task.script().duration_s
     if frames is None:
         say(f"[teleop] {task.title}: the task's scripted operator through {method} ({script_duration:.1f} s)")
@@ -86,7 +91,7 @@ def run_sim(
         if viewer is not None:
             viewer.close()
     for observer in observers:
-        if observer is not viewer and not isinstance(observer, _Recording):  # the recorder is closed above
+        if observer is not viewer and not isinstance(observer, (_Recording, _Monitoring)):  # the recorder is closed above
             observer.close()
     save_sim_record(run, args.out, keypoint_names=hand.keypoint_names, time_offset_s=t0)
     time_text = "" if run.score.time_s is None else f" at {run.score.time_s:.1f} s"
@@ -136,3 +141,13 @@ class _Recording:
     def __call__(self, simulation: Any, command: Any) -> None:
         self.recorder.write(command)
         self.recorder.write_sim_state(command.time_s, simulation.q)
+
+
+class _Monitoring:
+    """Each tick's command to the live run's status monitor (a source that stalls, a command held)."""
+
+    def __init__(self, monitor: Any) -> None:
+        self.monitor = monitor
+
+    def __call__(self, simulation: Any, command: Any) -> None:
+        self.monitor.write(command)

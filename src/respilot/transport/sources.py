@@ -2,12 +2,14 @@
 
 Where this sits: a glove or tracker publishes :class:`~respilot.transport.messages.HandFrameMessage` s on
 ``respilot/<robot>/hand_frame``; :class:`ZenohFrameSource` subscribes, decodes each on Zenoh's thread and
-keeps the newest, which :class:`~respilot.pipeline.loop.LoopRunner` takes with ``poll``. Each frame is
+keeps the newest (in a :class:`~respilot.live.buffer.LiveFrameSource`, the base of every live source), which
+:class:`~respilot.pipeline.loop.LoopRunner` takes with ``poll``. Each frame is
 stamped with this process's ``time.monotonic()`` when it arrived (the device's own time is kept in the
 message), so the frame times are on the host's clock whatever the device's clock says. A payload that
 cannot be decoded is counted and its error kept (:attr:`ZenohFrameSource.last_error`); it never raises
 into Zenoh's thread or the loop. :attr:`ZenohFrameSource.status` says whether frames flow: ``waiting``
-(none yet), ``live``, or ``stalled`` (none for more than ``stall_timeout_s``).
+(none yet), ``live``, or ``stalled`` (none for more than ``stall_timeout_s``); when messages overtake each
+other, the frame with the highest ``seq`` is kept and the older ones are counted ``stale``.
 
 :class:`ZenohToggleSource` does the same for toggle presses: a live source (``live = True``) whose events
 are stamped on ``time.monotonic()`` at arrival.
@@ -19,30 +21,22 @@ import threading
 import time
 from collections import deque
 from collections.abc import Callable
-from typing import Any, ClassVar, NamedTuple
+from typing import Any, ClassVar
 
 from respilot.errors import InvalidInputError
-from respilot.frames import HandFrame
 from respilot.io.toggle_events import ContextManagedSource, ToggleEvent
+from respilot.live.buffer import FRAME_SOURCE_STATUSES, LiveFrameSource, ReceivedFrame
 from respilot.transport.keys import hand_frame_key, toggle_key
 from respilot.transport.messages import HandFrameMessage, ToggleMessage, decode_message, to_hand_frame, to_toggle_event
 
 __all__ = ["FRAME_SOURCE_STATUSES", "ReceivedFrame", "ZenohFrameSource", "ZenohToggleSource"]
 
-FRAME_SOURCE_STATUSES = ("waiting", "live", "stalled")
 
-
-class ReceivedFrame(NamedTuple):
-    """A frame as it arrived: ``frame`` (stamped with the arrival time), ``seq`` and ``t_sent_s`` of its message."""
-
-    frame: HandFrame
-    seq: int
-    t_sent_s: float
-    t_source_s: float
-
-
-class ZenohFrameSource:
+class ZenohFrameSource(LiveFrameSource):
     """The newest hand frame received on ``respilot/<robot>/hand_frame`` (a :class:`~respilot.pipeline.loop.FrameSource`).
+
+    A :class:`~respilot.live.buffer.LiveFrameSource`: counters, :attr:`status`, :attr:`latest`,
+    :meth:`origin_of` and the reorder rule (the frame with the highest ``seq`` is kept) come from there.
 
     Args:
         session: an open ``zenoh.Session`` (not closed here).
@@ -66,23 +60,10 @@ class ZenohFrameSource:
         key_expr: str | None = None,
         on_frame: Callable[[ReceivedFrame], None] | None = None,
     ) -> None:
-        if not stall_timeout_s > 0:
-            raise InvalidInputError(f"stall_timeout_s must be positive, got {stall_timeout_s}")
+        super().__init__(stall_timeout_s=stall_timeout_s, keep=keep, clock=clock, on_frame=on_frame)
         self.key_expr = key_expr if key_expr is not None else hand_frame_key(robot)
-        self.stall_timeout_s = float(stall_timeout_s)
-        self.clock = clock
-        self.received = 0
-        self.malformed = 0
-        self.last_error = ""
-        self.callback_errors = 0
-        self.on_frame = on_frame
-        self.history: deque[ReceivedFrame] = deque(maxlen=max(int(keep), 0))
-        self._lock = threading.Lock()
-        self._latest: ReceivedFrame | None = None
-        self._latest_s: float | None = None
-        self._by_stamp: dict[float, ReceivedFrame] = {}
-        self._recent: deque[float] = deque()
-        self._subscriber = session.declare_subscriber(self.key_expr, self._on_sample)
+        self.description = self.key_expr
+        self._subscriber: Any = session.declare_subscriber(self.key_expr, self._on_sample)
 
     def _on_sample(self, sample: Any) -> None:
         arrived_s = self.clock()
@@ -90,50 +71,9 @@ class ZenohFrameSource:
             message = decode_message(sample.payload.to_bytes(), HandFrameMessage, str(sample.key_expr))
             frame = to_hand_frame(message, key_expr=str(sample.key_expr), timestamp_s=arrived_s)
         except InvalidInputError as error:
-            with self._lock:
-                self.malformed += 1
-                self.last_error = str(error)
+            self._reject(error)
             return
-        received = ReceivedFrame(frame, message.seq, message.t_sent_s, message.t_source_s)
-        with self._lock:
-            self.received += 1
-            self._latest, self._latest_s = received, arrived_s
-            self.history.append(received)
-            self._by_stamp[arrived_s] = received
-            self._recent.append(arrived_s)
-            while len(self._recent) > 64:  # enough for the frames a slow solve can be behind
-                self._by_stamp.pop(self._recent.popleft(), None)
-        if self.on_frame is not None:
-            try:
-                self.on_frame(received)
-            except Exception:  # never into Zenoh's thread
-                with self._lock:
-                    self.callback_errors += 1
-
-    def poll(self, now_s: float) -> HandFrame | None:
-        """The newest frame received (None before the first); ``now_s`` is not needed: arrival decides."""
-        with self._lock:
-            return None if self._latest is None else self._latest.frame
-
-    @property
-    def latest(self) -> ReceivedFrame | None:
-        """The newest frame with its message's sequence number and send time."""
-        with self._lock:
-            return self._latest
-
-    def origin_of(self, timestamp_s: float) -> ReceivedFrame | None:
-        """The received frame stamped ``timestamp_s`` (a pipeline result's ``frame_timestamp_s``), if still known."""
-        with self._lock:
-            return self._by_stamp.get(timestamp_s)
-
-    @property
-    def status(self) -> str:
-        """``waiting`` (nothing received), ``live`` or ``stalled`` (nothing for more than ``stall_timeout_s``)."""
-        with self._lock:
-            last = self._latest_s
-        if last is None:
-            return "waiting"
-        return "stalled" if self.clock() - last > self.stall_timeout_s else "live"
+        self._offer(ReceivedFrame(frame, message.seq, message.t_sent_s, message.t_source_s), arrived_s)
 
     def close(self) -> None:
         """Stop receiving (idempotent)."""
@@ -143,9 +83,6 @@ class ZenohFrameSource:
 
     def __enter__(self) -> ZenohFrameSource:
         return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
 
 
 class ZenohToggleSource(ContextManagedSource):
