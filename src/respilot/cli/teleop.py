@@ -18,8 +18,9 @@ from typing import Any
 import numpy as np
 
 from respilot.cli.common import add_hand_options, check_calibration_use, load_hand
-from respilot.cli.glove_sim import LIVE_SOURCES, add_glove_options, build_live_source
+from respilot.cli.glove_sim import LIVE_SOURCES, add_glove_options
 from respilot.cli.network import add_network_options
+from respilot.cli.view_options import add_view_options, chain, close_view, open_view, with_view
 from respilot.config.load import METHODS
 from respilot.errors import ConfigError, InvalidInputError, UnknownNameError
 
@@ -64,7 +65,7 @@ def _check_distance(hand: Any, distance_m: float) -> None:
             )
 
 
-def _live_toggles(args: argparse.Namespace, scripted: Any) -> list[Any]:
+def live_toggles(args: argparse.Namespace, scripted: Any) -> list[Any]:
     """The toggle sources: scripted ones, a pedal, keys."""
     from respilot.io.toggles import EvdevToggles, TerminalToggles
 
@@ -134,11 +135,13 @@ def run(args: argparse.Namespace) -> int:
         human, needs_angles = retargeter.human_hand, retargeter.needs_glove_angles
         pipeline = build_pipeline(retargeter, distance_m=args.distance, constrained=args.constrain)
     if live:
-        return _run_live(args, hand, method, ProcessWorker(recipe) if in_process else pipeline)
+        from respilot.cli.teleop_live import run_live
+
+        return run_live(args, hand, method, ProcessWorker(recipe) if in_process else pipeline)
     if args.recording is None:
         from respilot.cli.teleop_sim import run_sim
 
-        return run_sim(args, hand, method, pipeline if not in_process else ProcessWorker(recipe), None, _live_toggles(args, ()))
+        return run_sim(args, hand, method, pipeline if not in_process else ProcessWorker(recipe), None, live_toggles(args, ()))
     source = load_recording(args.recording)
     check_timeline(source, args.recording)
     check_side(source, args.side, args.recording)
@@ -158,7 +161,7 @@ def run(args: argparse.Namespace) -> int:
         raise InvalidInputError(f"{args.recording}: no usable frame")
     fingers = tuple(f for f in hand.fingertips if f != "thumb")
     t0, duration = float(source.t_s[0]), float(source.t_s[-1] - source.t_s[0])
-    toggles = _live_toggles(args, [_scripted_toggles(args.toggle, fingers, duration, t0)] if args.toggle else [])
+    toggles = live_toggles(args, [_scripted_toggles(args.toggle, fingers, duration, t0)] if args.toggle else [])
     if args.sim:
         from respilot.cli.teleop_sim import run_sim
 
@@ -176,14 +179,17 @@ def run(args: argparse.Namespace) -> int:
 
         recorder = McapRecorder(args.mcap, hand.joint_names, fingers, side=args.side)
         sink = FanOutSink(sink, recorder)
+    view = open_view(args, hand)
+    if view is not None and not args.realtime:
+        print("warning: --view without --realtime: the run goes faster than real time; the page shows its end", file=sys.stderr)
     runner = LoopRunner(
         Controller(hand, config),
         pipeline,  # type: ignore[arg-type]
         RecordedFrames(frames),
-        sink,
+        with_view(sink, view),
         toggles=toggles,
-        on_result=recorder,
-        on_frame=None if recorder is None else recorder.write_frame,
+        on_result=chain(recorder, None if view is None else view.on_result),
+        on_frame=chain(None if recorder is None else recorder.write_frame, None if view is None else view.on_frame),
     )
     try:
         stats = runner.run(duration_s=duration + 2.0 / args.rate, realtime=args.realtime)  # the last frame gets a tick
@@ -192,80 +198,12 @@ def run(args: argparse.Namespace) -> int:
             toggle_source.close()
         if in_process:
             pipeline.close()  # type: ignore[attr-defined]
-    _report(args, method, stats, bad)
+        close_view(view)
+    report(args, method, stats, bad)
     return 0
 
 
-def _run_live(args: argparse.Namespace, hand: Any, method: str, pipeline: Any) -> int:
-    """Frames and toggles from Zenoh (``respilot/<robot>/...``), on the wall clock for ``--duration`` seconds."""
-    from respilot.cli.network import open_network_session
-    from respilot.pipeline import Controller, ControllerConfig, FanOutSink, LoopRunner, Pipeline, RecordingSink
-    from respilot.transport.sinks import ZenohStatusPublisher
-    from respilot.transport.sources import ZenohToggleSource
-    from respilot.transport.status import StatusMonitor, print_status
-
-    session = open_network_session(args)
-    try:
-        frames = build_live_source(args, session)
-        toggles = _live_toggles(args, [ZenohToggleSource(session, args.robot)])
-        print(f"listening on {frames.description} for {args.duration:g} s", file=sys.stderr, flush=True)
-        status = ZenohStatusPublisher(session, args.robot)
-        monitor = StatusMonitor(frames, [print_status(), status.publish])
-        if args.sim:
-            from respilot.cli.teleop_sim import run_sim
-
-            try:
-                return run_sim(args, hand, method, pipeline, frames, toggles, duration_s=args.duration, monitor=monitor)
-            finally:
-                status.close()
-        fingers = tuple(f for f in hand.fingertips if f != "thumb")
-        sink: Any = RecordingSink(args.out, hand.joint_names, fingers=fingers)
-        recorder = None
-        if args.mcap is not None:
-            from respilot.recording import McapRecorder
-
-            recorder = McapRecorder(args.mcap, hand.joint_names, fingers, side=args.side)
-            sink = FanOutSink(sink, recorder)
-        config = ControllerConfig(control_rate_hz=args.rate, max_joint_speed_rad_s=args.speed_limit)
-        controller = Controller(hand, config)
-        if recorder is not None:
-            monitor.listeners.append(recorder.write_status)
-        if args.publish:
-            from respilot.transport.sinks import ZenohCommandSink, frame_origin_from
-
-            topic = args.joint_state_topic or None
-            publisher = ZenohCommandSink(
-                session, args.robot, hand.joint_names, joint_state_topic=topic, frame_origin=frame_origin_from(controller, frames)
-            )
-            sink = FanOutSink(sink, publisher)
-            ros = f" and as sensor_msgs/JointState on {publisher.joint_state_key}" if topic else ""
-            print(f"publishing commands on {publisher.key_expr}{ros}", file=sys.stderr, flush=True)
-        sink = FanOutSink(sink, monitor)  # after the recorder: it stamps at the tick's time
-        runner = LoopRunner(
-            controller,
-            pipeline,
-            frames,
-            sink,
-            toggles=toggles,
-            on_result=recorder,
-            on_frame=None if recorder is None else recorder.write_frame,
-        )
-        try:
-            stats = runner.run(duration_s=args.duration, realtime=True, responsive=not args.fixed_grid)
-        finally:
-            for toggle_source in toggles:
-                toggle_source.close()
-            if not isinstance(pipeline, Pipeline):
-                pipeline.close()
-            status.close()
-        print(f"{frames.received} frames received ({frames.malformed} malformed), source {frames.status}")
-        _report(args, method, stats, 0)
-        return 0
-    finally:
-        session.close()
-
-
-def _report(args: argparse.Namespace, method: str, stats: Any, bad: int) -> None:
+def report(args: argparse.Namespace, method: str, stats: Any, bad: int) -> None:
     totals = np.array([r.timings.total_ms for r in stats.results]) if stats.results else np.zeros(1)
     statuses: dict[str, int] = {}
     for result in stats.results:
@@ -379,6 +317,7 @@ def register(commands: argparse._SubParsersAction) -> None:  # type: ignore[type
     )
     add_network_options(teleop)
     add_glove_options(teleop)
+    add_view_options(teleop)
     teleop.add_argument(
         "--mcap",
         type=Path,

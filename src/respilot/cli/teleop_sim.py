@@ -16,6 +16,7 @@ import sys
 from typing import Any
 
 from respilot.cli.common import say
+from respilot.cli.view_options import chain, close_view, open_view
 
 
 def run_sim(
@@ -58,6 +59,9 @@ def run_sim(
         fingers = tuple(f for f in hand.fingertips if f != "thumb")
         recorder = McapRecorder(args.mcap, hand.joint_names, fingers, side=args.side)
         observers.append(_Recording(recorder))
+    view = open_view(args, hand)
+    if view is not None:
+        observers.append(_Viewing(view))
     if monitor is not None:  # a live source: its status changes (and the command's) told as they happen
         if recorder is not None:
             monitor.listeners.append(recorder.write_status)
@@ -78,8 +82,8 @@ def run_sim(
             duration_s=None if frames is None else (duration_s or 0.0) + 2.0 / args.rate,
             observers=observers,
             realtime=args.realtime,
-            on_result=recorder,
-            on_frame=None if recorder is None else recorder.write_frame,
+            on_result=chain(recorder, None if view is None else view.on_result),
+            on_frame=chain(None if recorder is None else recorder.write_frame, None if view is None else view.on_frame),
         )
     finally:
         if recorder is not None:
@@ -90,8 +94,9 @@ def run_sim(
             pipeline.close()
         if viewer is not None:
             viewer.close()
+        close_view(view)
     for observer in observers:
-        if observer is not viewer and not isinstance(observer, (_Recording, _Monitoring)):  # the recorder is closed above
+        if observer is not viewer and not isinstance(observer, (_Recording, _Monitoring, _Viewing)):  # closed above
             observer.close()
     save_sim_record(run, args.out, keypoint_names=hand.keypoint_names, time_offset_s=t0)
     time_text = "" if run.score.time_s is None else f" at {run.score.time_s:.1f} s"
@@ -151,3 +156,13 @@ class _Monitoring:
 
     def __call__(self, simulation: Any, command: Any) -> None:
         self.monitor.write(command)
+
+
+class _Viewing:
+    """The live view draws each tick's command (the filtered target the simulated hand is driven toward)."""
+
+    def __init__(self, view: Any) -> None:
+        self.view = view
+
+    def __call__(self, simulation: Any, command: Any) -> None:
+        self.view.write(command)
