@@ -148,5 +148,6 @@ def test_pose_libraries_are_read_from_files(tmp_path: Path, designed: DesignedLi
     (tmp_path / "other.yaml").write_text("method: hkvm\n")
     with pytest.raises(HandDescriptionError, match="other.yaml is not a pose library file .*respilot calibration-poses"):
         load_pose_library(tmp_path / "other.yaml")
-    with pytest.raises(UnknownNameError, match="unknown pose library 'allegro_v9'; known: allegro_right_v2, or a .yaml file"):
+    known = "known: allegro_left_v2, allegro_right_v2, or a .yaml file"
+    with pytest.raises(UnknownNameError, match=f"unknown pose library 'allegro_v9'; {known}"):
         load_pose_library("allegro_v9")

@@ -138,9 +138,25 @@ def _parse(text: str, source: str) -> PoseLibrary:
         ) from None
 
 
-def load_pose_library(name: str | Path = "allegro_right_v2", *, hand: RobotHand | None = None) -> PoseLibrary:
+DEFAULT_LIBRARY = "allegro_right_v2"
+
+
+def shipped_library_for(hand_name: str) -> str:
+    """The newest shipped library of a built-in hand (``allegro_left`` -> ``allegro_left_v2``), else :data:`DEFAULT_LIBRARY`."""
+    versions = [
+        (int(name.rsplit("_v", 1)[1]), name)
+        for name in pose_library_names()
+        if name.startswith(f"{hand_name}_v") and name.rsplit("_v", 1)[1].isdigit()
+    ]
+    return max(versions)[1] if versions else DEFAULT_LIBRARY
+
+
+def load_pose_library(name: str | Path | None = None, *, hand: RobotHand | None = None) -> PoseLibrary:
     """A pose library by shipped id or from a library file (``respilot calibration-poses --out FILE``); with
-    ``hand`` also checks it fits that hand's joints and limits."""
+    ``hand`` also checks it fits that hand's joints and limits. Without ``name``: the newest shipped library
+    of ``hand`` (:func:`shipped_library_for`), or ``allegro_right_v2``."""
+    if name is None:
+        name = shipped_library_for(hand.name) if hand is not None else DEFAULT_LIBRARY
     text, source = _read(name)
     library = _parse(text, source)
     poses = library.poses

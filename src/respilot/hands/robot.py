@@ -4,6 +4,11 @@ The robot side of the data path: every retargeter asks this object for keypoint 
 palm frame and their Jacobians; constraints, evaluation and the simulator use the same names, limits
 and finger slices. A configuration ``q`` is always a vector in :attr:`RobotHand.joint_names` order;
 the permutation to Pinocchio's tree order happens here and nowhere else.
+
+Positions, Jacobians and axes are given in the canonical palm frame, which looks like a right hand's
+(:mod:`respilot.frames`). A ``side: left`` hand's URDF palm frame is the mirror image (thumb toward -y):
+its keypoints are mirrored here (:data:`respilot.hands.mirror.LEFT_FROM_RIGHT`), as a left operator's are in
+:func:`respilot.frames.canonicalize_keypoints`, so nothing downstream knows the side.
 """
 
 from __future__ import annotations
@@ -19,14 +24,21 @@ from numpy.typing import NDArray
 
 from respilot.errors import InvalidInputError, ModelError, UnknownNameError
 from respilot.hands.description import HandDescription
+from respilot.hands.mirror import LEFT_FROM_RIGHT
 
 _PACKAGE = "respilot.hands"
+_IDENTITY = np.eye(3)
+_IDENTITY.flags.writeable = False
+
+
+DEFAULT_HAND = "allegro_right"
 
 
 def builtin_hands() -> tuple[str, ...]:
-    """Names of the robot hands shipped with respilot (``"allegro_right"``, ...)."""
+    """Names of the robot hands shipped with respilot: the default ``"allegro_right"`` first, then the others sorted."""
     folder = resources.files(_PACKAGE).joinpath("data")
-    return tuple(sorted(p.name.removesuffix(".yaml") for p in folder.iterdir() if p.name.endswith(".yaml")))
+    names = sorted(p.name.removesuffix(".yaml") for p in folder.iterdir() if p.name.endswith(".yaml"))
+    return tuple(sorted(names, key=lambda name: name != DEFAULT_HAND))
 
 
 @dataclass(frozen=True)
@@ -116,6 +128,8 @@ class RobotHand:
         self._palm_rotation_t = np.ascontiguousarray(palm_world.rotation.T)
         self._palm_translation = palm_world.translation.copy()
         self._palm_is_world = bool(np.allclose(palm_world.homogeneous, np.eye(4), atol=1e-12))
+        self.side: str = description.side
+        self._mirrored = description.side == "left"
         self._fixed = [k for k, fid in enumerate(self._frame_ids) if model.frames[fid].parentJoint == 0]
         self._fixed_positions = np.array([self._data.oMf[self._frame_ids[k]].translation for k in self._fixed]).reshape(-1, 3)
         self._moving = [k for k, fid in enumerate(self._frame_ids) if model.frames[fid].parentJoint != 0]
@@ -156,7 +170,7 @@ class RobotHand:
 
     # ----------------------------------------------------------------------------------------- build
     @classmethod
-    def load(cls, name: str = "allegro_right") -> RobotHand:
+    def load(cls, name: str = DEFAULT_HAND) -> RobotHand:
         """A built-in hand by name (see :func:`builtin_hands`)."""
         known = builtin_hands()
         if name not in known:
@@ -182,6 +196,15 @@ class RobotHand:
     def pinocchio_model(self) -> Any:
         """The underlying ``pinocchio.Model`` (its joint order is not the declared order)."""
         return self._model
+
+    @property
+    def canonical_from_palm(self) -> NDArray[np.float64]:
+        """(3, 3) map from the URDF's palm frame to the canonical one: identity, or the mirror for a left hand.
+
+        Points and Jacobian columns (vectors) map by this matrix; joint axes (pseudovectors) by its
+        determinant times it. It is its own inverse.
+        """
+        return LEFT_FROM_RIGHT if self._mirrored else _IDENTITY
 
     def joint_index(self, name: str) -> int:
         """Position of a joint in the declared order."""
@@ -280,6 +303,10 @@ class RobotHand:
         self._q_pin[self._q_index] = q
         pin.forwardKinematics(model, data, self._q_pin)
         self._read_positions(positions_out)
+        if not self._palm_is_world:
+            positions_out[:] = (positions_out - self._palm_translation) @ self._palm_rotation_t.T
+        if self._mirrored:
+            positions_out[:, 1] *= -1.0
 
     def keypoint_kinematics_into(
         self,
@@ -313,6 +340,12 @@ class RobotHand:
             jacobians_out[:] = np.einsum("ij,kjn->kin", rotation_t, jacobians_out)
             if axes_out is not None:
                 axes_out[:] = np.einsum("ij,kjn->kin", rotation_t, axes_out)
+        if self._mirrored:
+            # y negated for points and velocities (M v); an axis is a pseudovector: -M a negates x and z.
+            positions_out[:, 1] *= -1.0
+            jacobians_out[:, 1, :] *= -1.0
+            if axes_out is not None:
+                axes_out[:, 0::2, :] *= -1.0
 
     def _read_positions(self, positions_out: NDArray[np.float64]) -> None:
         """World positions of the keypoint frames after a joint forward-kinematics pass."""

@@ -7,6 +7,10 @@ armature and a torque motor per declared joint (:mod:`respilot.sim.physics`), fi
 at every keypoint of the hand description (so simulated fingertips can be compared with
 :class:`~respilot.hands.robot.RobotHand`'s), and contact exclusions between the palm and the links that
 overlap it at rest (MuJoCo filters parent-child contacts only between moving bodies).
+
+A left hand (``side: left``) compiles the same way from its own URDF; its sites sit in that URDF's palm
+frame, the mirror image of the canonical one: ``RobotHand.canonical_from_palm`` maps them onto
+:meth:`RobotHand.keypoint_positions`.
 """
 
 from __future__ import annotations

@@ -131,6 +131,7 @@ class _Neutral:
         palm = self.data.oMf[model.getFrameId(hand.description.palm_frame)]
         self.palm_inverse = palm.inverse()
         self.palm_is_world = bool(np.allclose(palm.homogeneous, np.eye(4), atol=1e-12))
+        self.canonical = hand.canonical_from_palm  # a left hand's URDF palm frame mirrored into the right-looking one
 
     def link(self, name: str) -> tuple[pin.SE3, int] | None:
         """A link's placement in the palm frame and the joint that moves it (0: fixed to the palm)."""
@@ -143,7 +144,8 @@ class _Neutral:
         return placement, int(self.model.frames[frame_id].parentJoint)
 
     def point(self, placement: pin.SE3, local: NDArray[np.float64]) -> NDArray[np.float64]:
-        return np.asarray(placement.rotation @ local + placement.translation)
+        """A point fixed in a link, in the canonical palm frame (where the hand's keypoints are)."""
+        return np.asarray(self.canonical @ (placement.rotation @ local + placement.translation))
 
 
 def palm_box(hand: RobotHand) -> PalmBox:

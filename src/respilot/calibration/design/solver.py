@@ -243,9 +243,10 @@ class RobotSide(Side):
         return self.hand.fingers[finger]
 
     def _palm(self, point: Array) -> Array:
-        if self._palm_is_world:
-            return point
-        return np.asarray(self._palm_inverse.rotation @ point + self._palm_inverse.translation)
+        """A point of the URDF's root frame in the canonical palm frame (mirrored for a left hand)."""
+        if not self._palm_is_world:
+            point = self._palm_inverse.rotation @ point + self._palm_inverse.translation
+        return np.asarray(self.hand.canonical_from_palm @ point)
 
     def finger_base(self, finger: str) -> Array:
         """Where the finger leaves the palm: its first joint at the URDF's zero posture."""
@@ -288,6 +289,7 @@ class RobotSide(Side):
                 points = np.vstack(segments)
                 if not self._palm_is_world:
                     points = points @ self._palm_inverse.rotation.T + self._palm_inverse.translation
+                points = points @ self.hand.canonical_from_palm.T
                 cached[f] = points
             self._links[key] = cached
         return cached[finger]
