@@ -37,7 +37,7 @@ bench: $(STAMP)
 	$(BIN)/respilot bench --json build/bench.json
 
 test: $(STAMP) $(TRACK_STAMP)
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n 2
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

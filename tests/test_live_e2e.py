@@ -22,7 +22,7 @@ DURATION_S = 4.0
 
 
 def _glove_sim(endpoint: str) -> subprocess.Popen[str]:
-    argv = ["glove-sim", "--format", "ros2", "--rate", "120", "--duration", str(DURATION_S + 1.0)]
+    argv = ["glove-sim", "--format", "ros2", "--rate", "120", "--duration", "60"]  # outlasts teleop: stopped after it
     argv += ["--connect", endpoint, "--no-multicast", "--wait", "30"]
     code = f"import sys; from respilot.cli import main; sys.exit(main({argv!r}))"
     return subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -73,14 +73,15 @@ def test_a_simulated_glove_drives_the_simulated_hand_over_zenoh(tmp_path: Path, 
     argv += ["--out", str(out), "--mcap", str(mcap)]
     try:
         code = main(argv)
-        _, glove_err = glove.communicate(timeout=60)
+        still_publishing = glove.poll() is None
     finally:
         stop.set()
         glove.kill()
+        _, glove_err = glove.communicate(timeout=60)
         pedal.join(10.0)
     captured = capsys.readouterr()
     assert code == 0, captured.err
-    assert glove.returncode == 0, glove_err
+    assert still_publishing, glove_err
     assert "rot_v: score" in captured.out
 
     # rosbags, with the schemas the file carries

@@ -3,6 +3,8 @@
     respilot bench [--json PATH] [--frames N] [--seed S] [--only NAME ...]
     respilot retarget IN.npz --out OUT.npz [--method hkvm] [--preset NAME|FILE] [--calibration FILE]
     respilot calibrate (--synthetic | --recording REC.npz) --out CALIBRATION.json [--preset resgp]
+    respilot calibrate --source zenoh|manus-ros2|manus-jsonl --operator NAME --out CALIBRATION.json [--pose-images DIR]
+    respilot calibration-operator [--connect ENDPOINT] [--speed N] [--unsteady-pose ID] [--redo-pose ID]
     respilot calibration-sheet [--out calibration_poses.png] [--style auto|render|sticks]
     respilot calibration-poses --out LIB.yaml [--urdf PATH --hand-yaml PATH]
     respilot teleop --recording SESSION.npz [--calibration FILE] --out COMMANDS.npz [--toggle 1.5:index ...]
@@ -28,7 +30,20 @@ import sys
 from collections.abc import Sequence
 
 from respilot import __version__
-from respilot.cli import bench, calibrate, demo, evaluate, export, glove_sim, poses, replay, retarget, teleop, track
+from respilot.cli import (
+    bench,
+    calibrate,
+    calibrate_guided,
+    demo,
+    evaluate,
+    export,
+    glove_sim,
+    poses,
+    replay,
+    retarget,
+    teleop,
+    track,
+)
 from respilot.errors import RespilotError
 
 __all__ = ["build_parser", "main"]
@@ -58,7 +73,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="respilot", description="Retarget a human hand to a robot hand (ResPilot).")
     parser.add_argument("--version", action="version", version=f"respilot {__version__}")
     commands = parser.add_subparsers(dest="command", required=True)
-    for module in (bench, retarget, calibrate, poses, teleop, replay, track, glove_sim, evaluate, export, demo):
+    modules = (bench, retarget, calibrate, calibrate_guided, poses, teleop, replay, track, glove_sim, evaluate, export, demo)
+    for module in modules:
         module.register(commands)
     commands.add_parser("hands", help="list the built-in robot hands").set_defaults(run=_run_hands)
     commands.add_parser("presets", help="list the shipped presets (--preset NAME)").set_defaults(run=_run_presets)

@@ -1,4 +1,5 @@
-"""``respilot calibrate`` (an operator matches the 24 poses; Res-GP is fitted) and ``respilot calibration-sheet``."""
+"""``respilot calibrate`` (an operator matches the 24 poses; Res-GP is fitted: synthetic, from a recording, or live and
+guided with ``--source``) and ``respilot calibration-sheet``."""
 
 from __future__ import annotations
 
@@ -9,7 +10,10 @@ from typing import Any
 
 import numpy as np
 
+from respilot.cli.calibrate_guided import add_guided_options
 from respilot.cli.common import add_hand_options, load_hand
+from respilot.cli.glove_sim import LIVE_SOURCES, add_glove_options
+from respilot.cli.view_options import add_view_options
 from respilot.errors import InvalidInputError
 
 
@@ -28,6 +32,10 @@ def _settings(args: argparse.Namespace) -> Any:
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.source is not None:
+        from respilot.cli.calibrate_guided import run_guided
+
+        return run_guided(args)
     from respilot.calibration.file import save_calibration
     from respilot.calibration.fit import calibrate
     from respilot.calibration.operator import SyntheticOperator
@@ -140,8 +148,16 @@ def register(commands: argparse._SubParsersAction) -> None:  # type: ignore[type
         type=Path,
         help="recorded calibration .npz: pose_ids (the library's ids) and glove_angles [rad] and/or keypoints [m] (a camera)",
     )
+    source.add_argument(
+        "--source",
+        choices=LIVE_SOURCES,
+        help="live and guided: prompt the operator through the poses while a glove or tracker streams (zenoh: respilot "
+        "frames, e.g. from respilot track; manus-ros2 / manus-jsonl: a Manus glove, see --manus-topic, --glove-stream)",
+    )
     calibrate.add_argument("--out", type=Path, required=True, help="calibration file to write (JSON)")
-    calibrate.add_argument("--library", default="allegro_right_v2", help="calibration pose library (default: allegro_right_v2)")
+    calibrate.add_argument(
+        "--library", default=None, help="calibration pose library (default: the hand's own, allegro_right_v2 for allegro_right)"
+    )
     calibrate.add_argument(
         "--preset",
         default="resgp",
@@ -159,6 +175,9 @@ def register(commands: argparse._SubParsersAction) -> None:  # type: ignore[type
     calibrate.add_argument("--side", choices=("right", "left"), default="right", help="which hand recorded keypoints show")
     calibrate.add_argument("--quiet", action="store_true", help="no progress output")
     add_hand_options(calibrate)
+    add_guided_options(calibrate)
+    add_glove_options(calibrate)
+    add_view_options(calibrate)
     calibrate.set_defaults(run=run)
 
     sheet = commands.add_parser("calibration-sheet", help="render the calibration poses (robot beside human) as a PNG")
@@ -168,7 +187,7 @@ def register(commands: argparse._SubParsersAction) -> None:  # type: ignore[type
         default=Path("calibration_poses.png"),
         help="PNG to write (default: calibration_poses.png in this folder)",
     )
-    sheet.add_argument("--library", default="allegro_right_v2", help="calibration pose library")
+    sheet.add_argument("--library", default=None, help="calibration pose library (default: the hand's own)")
     sheet.add_argument(
         "--style",
         choices=("auto", "render", "sticks"),

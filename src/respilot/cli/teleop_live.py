@@ -28,7 +28,7 @@ def run_live(args: argparse.Namespace, hand: Any, method: str, pipeline: Any) ->
         toggles = live_toggles(args, [ZenohToggleSource(session, args.robot)])
         print(f"listening on {frames.description} for {args.duration:g} s", file=sys.stderr, flush=True)
         status = ZenohStatusPublisher(session, args.robot)
-        monitor = StatusMonitor(frames, [print_status(), status.publish])
+        monitor = StatusMonitor(frames, [print_status(), status.publish], repeat=[status.publish])  # late joiners too
         if args.sim:
             from respilot.cli.teleop_sim import run_sim
 

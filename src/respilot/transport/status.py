@@ -46,26 +46,51 @@ class StatusMonitor:
         source: the frame source (anything with a ``status`` attribute; ``last_error`` and
             ``disconnect_reason`` are read when present).
         listeners: where changes go; a listener that raises is dropped from this run (counted in ``errors``).
+        repeat: listeners that are also told the current status of every component every ``repeat_period_s``
+            (the network: a screen or a pedal box that joins late learns the state within that time).
+        repeat_period_s: how often ``repeat`` hears the current status [s, wall clock].
     """
 
-    def __init__(self, source: Any, listeners: Sequence[StatusListener]) -> None:
+    def __init__(
+        self,
+        source: Any,
+        listeners: Sequence[StatusListener],
+        *,
+        repeat: Sequence[StatusListener] = (),
+        repeat_period_s: float = 1.0,
+    ) -> None:
         self.source = source
         self.listeners = list(listeners)
+        self.repeat = list(repeat)
+        self.repeat_period_s = float(repeat_period_s)
         self.errors = 0
         self.changes: list[tuple[float, str, str, str]] = []
         self._last: dict[str, str] = {}
+        self._messages: dict[str, str] = {}
+        self._repeated_at = time.monotonic()
 
     def _tell(self, component: str, status: str, message: str) -> None:
         if self._last.get(component) == status:
             return
-        self._last[component] = status
+        self._last[component], self._messages[component] = status, message
         self.changes.append((time.time(), component, status, message))
-        for listener in list(self.listeners):
+        self._call(self.listeners, component, status, message)
+
+    def _call(self, listeners: list[StatusListener], component: str, status: str, message: str) -> None:
+        for listener in list(listeners):
             try:
                 listener(component, status, message)
             except Exception:
                 self.errors += 1
-                self.listeners.remove(listener)
+                listeners.remove(listener)
+
+    def _repeat_due(self) -> None:
+        now = time.monotonic()
+        if not self.repeat or now - self._repeated_at < self.repeat_period_s:
+            return
+        self._repeated_at = now
+        for component, status in self._last.items():
+            self._call(self.repeat, component, status, self._messages[component])
 
     def check_source(self) -> None:
         """Report the frame source's status if it changed."""
@@ -84,6 +109,7 @@ class StatusMonitor:
     def write(self, command: Command) -> None:
         self.check_source()
         self._tell("command", str(command.status), command.message if str(command.status) != "converged" else "")
+        self._repeat_due()
 
     def close(self) -> None:
         self.check_source()
