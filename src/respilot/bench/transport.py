@@ -13,6 +13,8 @@ send time. Latencies, per frame, to the first command that carries it:
   ``time.time()``, one system clock);
 * ``round_trip_median_ms`` / ``round_trip_p99_ms``: glove message sent -> command received back at the glove
   (both on the glove's clock; one more hop);
+* ``free_median_ms`` / ``constrained_median_ms``: the frames without and with the index constraint (the
+  projection, an SLSQP solve, is most of the difference);
 * ``grid_*``: the same with the loop on its fixed 300 Hz grid (``responsive=False``), for comparison.
 
 The peers talk over tcp/127.0.0.1 with scouting off. A frame that arrives while the worker is busy replaces
@@ -110,6 +112,7 @@ def _host_run(context: BenchContext, worker_kind: str, responsive: bool) -> dict
     source = ZenohFrameSource(session, ROBOT)
     controller = Controller(hand)
     published: dict[int, float] = {}
+    constrained: dict[int, bool] = {}
 
     class _Timed(ZenohCommandSink):
         def write(self, command: Command, *, frame_seq: int | None = None, frame_sent_s: float | None = None) -> None:
@@ -117,6 +120,7 @@ def _host_run(context: BenchContext, worker_kind: str, responsive: bool) -> dict
             origin = self.frame_origin(command) if self.frame_origin is not None else None
             if origin is not None and origin[0] not in published:
                 published[origin[0]] = time.time() - origin[1]
+                constrained[origin[0]] = bool(command.constrained)
 
     sink = _Timed(session, ROBOT, hand.joint_names, frame_origin=frame_origin_from(controller, source))
     half_s = 0.5 * N_FRAMES / RATE_HZ
@@ -146,6 +150,7 @@ def _host_run(context: BenchContext, worker_kind: str, responsive: bool) -> dict
             first_back.setdefault(seq, latency_ms)
     return {
         "one_way_ms": np.array(list(published.values())) * 1e3,
+        "one_way_constrained": np.array([constrained[seq] for seq in published]),
         "round_trip_ms": np.array(list(first_back.values())),
         "pipeline_ms": np.array([r.timings.total_ms for r in stats.results]),
         "constrained_frames": sum(1 for r in stats.results if r.constrained),
@@ -177,6 +182,8 @@ def bench_transport(context: BenchContext, worker: str = "process") -> dict[str,
         **stats,
         "round_trip_median_ms": trip["median_ms"],
         "round_trip_p99_ms": trip["p99_ms"],
+        "free_median_ms": float(np.median(live["one_way_ms"][~live["one_way_constrained"]])),
+        "constrained_median_ms": float(np.median(live["one_way_ms"][live["one_way_constrained"]])),
         "grid_median_ms": float(np.median(grid["one_way_ms"])),
         "grid_p99_ms": float(np.percentile(grid["one_way_ms"], 99)),
         "pipeline_median_ms": float(np.median(live["pipeline_ms"])),
