@@ -123,3 +123,22 @@ def test_teleop_source_zenoh_needs_a_duration_and_no_recording(tmp_path: Path, c
     assert main(["teleop", "--source", "zenoh", "--duration", "1", "--recording", str(out), "--out", str(out)]) == 2
     assert "--source zenoh reads frames live: drop --recording" in capsys.readouterr().err
     assert not out.exists()
+
+
+@pytest.mark.parametrize(
+    ("command", "says"),
+    [
+        (["track"], "--camera N | --video FILE"),
+        (["replay"], "at the recording's own timing"),
+        (["export"], "HDF5"),
+        (["calibrate"], "--source {zenoh,manus-ros2,manus-jsonl}"),
+        (["glove-sim"], "--format {ros2,jsonl,respilot}"),
+        (["calibration-operator"], "--speed"),
+        (["teleop"], "--source {recording,zenoh,manus-ros2,manus-jsonl}"),
+    ],
+)
+def test_the_live_commands_answer_help(command: list[str], says: str, capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as done:
+        main([*command, "--help"])
+    assert done.value.code == 0
+    assert says in " ".join(capsys.readouterr().out.split())

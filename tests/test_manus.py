@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import json
 import math
-import time
 from pathlib import Path
 from typing import Any
 
@@ -24,15 +23,6 @@ from respilot.live.manus_skeleton import KEYPOINT_NODES, skeleton_keypoints
 
 TIPS = (4, 8, 12, 16, 20)
 RATE_HZ = 120.0
-
-
-def _wait(predicate: Any, timeout_s: float) -> bool:
-    deadline = time.monotonic() + timeout_s
-    while not predicate():
-        if time.monotonic() > deadline:
-            return False
-        time.sleep(0.002)
-    return True
 
 
 def _ergonomics(values_deg: np.ndarray) -> dict[str, float]:

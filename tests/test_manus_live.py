@@ -26,17 +26,9 @@ from respilot.live.buffer import LiveFrameSource, ReceivedFrame
 from respilot.live.glove_sim import SimulatedGlove
 from respilot.live.jsonl import ManusJsonlSource, sample_to_json
 from respilot.live.manus import ManusSettings
+from tests.waiting import wait_until
 
 RATE_HZ = 120.0
-
-
-def _wait(predicate: Any, timeout_s: float) -> bool:
-    deadline = time.monotonic() + timeout_s
-    while not predicate():
-        if time.monotonic() > deadline:
-            return False
-        time.sleep(0.002)
-    return True
 
 
 # -- ROS 2 ----------------------------------------------------------------------------------------------
@@ -81,12 +73,12 @@ def test_glove_sim_process_to_ros2_source() -> None:
              "--connect", f"tcp/127.0.0.1:{port}", "--listen", "tcp/127.0.0.1:0", "--no-multicast", "--wait", "30"],
             stderr=subprocess.PIPE, text=True,
         )  # fmt: skip
-        assert _wait(lambda: source.received > 0, 60.0), "no glove message arrived"
+        assert wait_until(lambda: source.received > 0, 60.0), "no glove message arrived"
         assert source.status == "live"
         _, stderr = process.communicate(timeout=60.0)
         assert process.returncode == 0, stderr
         assert "sent 120 left glove samples as ros2 to 0/manus_glove_1/manus_ros2_msgs::msg::dds_::ManusGlove_/RIHS01_" in stderr
-        assert _wait(lambda: source.received == 120 and source.malformed == 3, 10.0), (source.received, source.malformed)
+        assert wait_until(lambda: source.received == 120 and source.malformed == 3, 10.0), (source.received, source.malformed)
         assert "not a CDR manus_ros2_msgs/msg/ManusGlove" in source.last_error
         got = list(source.history)
         assert [r.seq for r in got] == list(range(1, 121)) and source.stale == 0
@@ -99,7 +91,7 @@ def test_glove_sim_process_to_ros2_source() -> None:
             np.testing.assert_allclose(frame.keypoints_palm_m, hand.keypoints(angles), rtol=0, atol=1e-12)
         assert all(b.frame.timestamp_s >= a.frame.timestamp_s for a, b in itertools.pairwise(got))
         assert abs(got[-1].t_sent_s - time.time()) < 60.0  # the attachment's epoch send time
-        assert _wait(lambda: source.status == "stalled", 10.0)
+        assert wait_until(lambda: source.status == "stalled", 10.0)
         source.close()
     finally:
         session.close()
@@ -128,7 +120,7 @@ def test_jsonl_over_a_pipe_malformed_reordered_truncated_then_disconnected() -> 
     with os.fdopen(write_fd, "wb") as pipe:
         for line in lines:
             pipe.write(line)
-    assert _wait(lambda: source.status == "disconnected", 10.0), source.status
+    assert wait_until(lambda: source.status == "disconnected", 10.0), source.status
     assert source.received == 8 and source.stale == 2 and source.malformed == 6
     assert "cut off by the end of the stream" in source.last_error
     assert [r.seq for r in source.history] == [0, 1, 2, 5, 6, 7]
@@ -144,7 +136,7 @@ def test_jsonl_errors_are_counted_with_the_reason() -> None:
     source = ManusJsonlSource(os.fdopen(read_fd, "rb"))
     with os.fdopen(write_fd, "wb") as pipe:
         pipe.write(b'{"side": "Right", "ergonomics": {"ThumbMCPSpread": 1}}\n')
-    assert _wait(lambda: source.status == "disconnected", 10.0)
+    assert wait_until(lambda: source.status == "disconnected", 10.0)
     assert source.malformed == 1 and "line 1: ergonomics lacks ThumbMCPStretch" in source.last_error
 
 
@@ -171,7 +163,7 @@ def test_glove_sim_tcp_server_to_jsonl_source() -> None:
                 raise
             time.sleep(0.02)
     try:
-        assert _wait(lambda: source.status == "disconnected", 20.0), source.status
+        assert wait_until(lambda: source.status == "disconnected", 20.0), source.status
         server.join(10.0)
         assert codes == [0]
         assert source.received == 30 and source.malformed == 3 + 1  # every 10th, then the half line
@@ -242,7 +234,7 @@ def test_loop_runner_on_a_glove_stream(allegro: Any) -> None:
     source = ManusJsonlSource(os.fdopen(read_fd, "rb"))
     with os.fdopen(write_fd, "wb") as pipe:
         pipe.writelines(_lines(SimulatedGlove(seed=6), [0, 1, 2, 3]))
-    assert _wait(lambda: source.status == "disconnected", 10.0) and source.received == 4
+    assert wait_until(lambda: source.status == "disconnected", 10.0) and source.received == 4
     sink = InMemorySink()
     stats = LoopRunner(Controller(allegro), build_pipeline(HKVMRetargeter(allegro)), source, sink).run(
         max_ticks=3, realtime=False

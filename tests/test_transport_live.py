@@ -21,6 +21,7 @@ from respilot.transport.session import free_tcp_port, loopback_options, open_ses
 from respilot.transport.sinks import ZenohCommandSink, ZenohFramePublisher, wait_for_subscribers  # noqa: E402
 from respilot.transport.sources import ZenohFrameSource, ZenohToggleSource  # noqa: E402
 from tests.test_transport import JOINTS, KEY, ROBOT, _command, _frames  # noqa: E402
+from tests.waiting import wait_until  # noqa: E402
 
 N_FRAMES = 120
 
@@ -53,15 +54,6 @@ def _spawn(target: Any, *args: Any) -> tuple[Any, Any]:
     return process, parent
 
 
-def _wait(predicate: Any, timeout_s: float) -> bool:
-    deadline = time.monotonic() + timeout_s
-    while not predicate():
-        if time.monotonic() > deadline:
-            return False
-        time.sleep(0.002)
-    return True
-
-
 def test_frames_from_another_process() -> None:
     port = free_tcp_port()
     session = open_session(loopback_options(port, listen=True))
@@ -70,11 +62,11 @@ def test_frames_from_another_process() -> None:
         source = ZenohFrameSource(session, ROBOT, stall_timeout_s=0.5, keep=1000)
         assert source.status == "waiting" and source.poll(0.0) is None
         process, conn = _spawn(_publish_frames, port, N_FRAMES, 120.0)
-        assert _wait(lambda: source.received > 0, 60.0), "no frame arrived"
+        assert wait_until(lambda: source.received > 0, 60.0), "no frame arrived"
         assert source.status == "live"
         assert conn.poll(60.0), "the publisher did not finish"
         assert conn.recv() == ("done", N_FRAMES)
-        assert _wait(lambda: source.malformed == 1, 10.0)
+        assert wait_until(lambda: source.malformed == 1, 10.0)
         assert "respilot/testbot/hand_frame: " in source.last_error
         received = list(source.history)
         assert [r.seq for r in received] == list(range(N_FRAMES))
@@ -87,7 +79,7 @@ def test_frames_from_another_process() -> None:
             np.testing.assert_array_equal(got.frame.keypoints_palm_m, sent.keypoints_palm_m)
         assert source.poll(0.0) is received[-1].frame
         assert source.origin_of(received[-1].frame.timestamp_s) == received[-1]
-        assert _wait(lambda: source.status == "stalled", 10.0)
+        assert wait_until(lambda: source.status == "stalled", 10.0)
         source.close()
     finally:
         session.close()
@@ -179,7 +171,7 @@ def test_toggle_source_from_another_process() -> None:
         source = ZenohToggleSource(session, ROBOT)
         process, conn = _spawn(_put_payloads, port, keys.toggle_key(ROBOT), payloads)
         assert conn.poll(60.0) and conn.recv() == "done"
-        assert _wait(lambda: source.malformed == 1, 10.0) and "not a respilot message" in source.last_error
+        assert wait_until(lambda: source.malformed == 1, 10.0) and "not a respilot message" in source.last_error
         events = source.poll(time.monotonic())
         assert [(e.finger, e.source) for e in events] == [("ring", "zenoh:pedal")] and source.live
         assert source.poll(time.monotonic()) == []
@@ -209,7 +201,7 @@ def test_loop_runner_on_zenoh_frames(allegro: Any) -> None:
         source = ZenohFrameSource(session, ROBOT)
         process, conn = _spawn(_put_payloads, port, KEY, payloads)
         assert conn.poll(60.0) and conn.recv() == "done"
-        assert _wait(lambda: source.received == 5, 10.0)
+        assert wait_until(lambda: source.received == 5, 10.0)
         controller = Controller(allegro)
         sink = InMemorySink()
         stats = LoopRunner(controller, build_pipeline(HKVMRetargeter(allegro)), source, sink).run(max_ticks=3, realtime=False)

@@ -17,8 +17,8 @@ so no prompt is lost.
 
 from __future__ import annotations
 
+import math
 import re
-import threading
 import time
 from dataclasses import dataclass
 from typing import Any
@@ -26,7 +26,7 @@ from typing import Any
 from respilot.calibration.guided import COMMANDS, GuidedEvent
 from respilot.errors import InvalidInputError
 from respilot.transport.keys import _robot_key, status_key
-from respilot.transport.messages import StatusMessage, ToggleMessage, decode_message, encode_message
+from respilot.transport.messages import StatusMessage, ToggleMessage, encode_message
 
 __all__ = [
     "COMPONENT",
@@ -111,42 +111,30 @@ class CalibrationStatusPublisher:
 
 
 class CalibrationCommandSource:
-    """Commands received on ``respilot/<robot>/calibration_command``; unknown or malformed ones are counted
-    (``malformed``, ``last_error``), never raised into Zenoh's thread."""
+    """Commands received on ``respilot/<robot>/calibration_command`` (a toggle source on that key that accepts
+    only :data:`~respilot.calibration.guided.COMMANDS`); unknown or malformed ones are counted (``malformed``,
+    ``last_error``), never raised into Zenoh's thread."""
 
     def __init__(self, session: Any, robot: str) -> None:
-        self.key_expr = calibration_command_key(robot)
-        self.malformed = 0
-        self.last_error = ""
-        self._lock = threading.Lock()
-        self._pending: list[str] = []
-        self._subscriber: Any = session.declare_subscriber(self.key_expr, self._on_sample)
+        from respilot.transport.sources import ZenohToggleSource
 
-    def _on_sample(self, sample: Any) -> None:
-        try:
-            message = decode_message(sample.payload.to_bytes(), ToggleMessage, str(sample.key_expr))
-            if message.finger not in COMMANDS:
-                raise InvalidInputError(
-                    f"{sample.key_expr}: unknown calibration command {message.finger!r}; known: {', '.join(COMMANDS)}"
-                )
-        except InvalidInputError as error:
-            with self._lock:
-                self.malformed += 1
-                self.last_error = str(error)
-            return
-        with self._lock:
-            self._pending.append(message.finger)
+        self.key_expr = calibration_command_key(robot)
+        self._toggles = ZenohToggleSource(session, robot, key_expr=self.key_expr, accept=COMMANDS)
+
+    @property
+    def malformed(self) -> int:
+        return self._toggles.malformed
+
+    @property
+    def last_error(self) -> str:
+        return self._toggles.last_error
 
     def poll_commands(self) -> list[str]:
         """The commands received since the last call, oldest first."""
-        with self._lock:
-            out, self._pending = self._pending, []
-        return out
+        return [event.finger for event in self._toggles.poll(math.inf)]
 
     def close(self) -> None:
-        if self._subscriber is not None:
-            self._subscriber.undeclare()
-            self._subscriber = None
+        self._toggles.close()
 
 
 def publish_calibration_command(session: Any, robot: str, command: str, *, source: str = "remote") -> None:

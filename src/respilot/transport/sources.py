@@ -20,7 +20,7 @@ from __future__ import annotations
 import threading
 import time
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Collection
 from typing import Any, ClassVar
 
 from respilot.errors import InvalidInputError
@@ -95,9 +95,16 @@ class ZenohToggleSource(ContextManagedSource):
     live: ClassVar[bool] = True
 
     def __init__(
-        self, session: Any, robot: str, *, key_expr: str | None = None, clock: Callable[[], float] = time.monotonic
+        self,
+        session: Any,
+        robot: str,
+        *,
+        key_expr: str | None = None,
+        clock: Callable[[], float] = time.monotonic,
+        accept: Collection[str] | None = None,
     ) -> None:
         self.key_expr = key_expr if key_expr is not None else toggle_key(robot)
+        self.accept = None if accept is None else tuple(accept)
         self.clock = clock
         self.malformed = 0
         self.last_error = ""
@@ -110,6 +117,8 @@ class ZenohToggleSource(ContextManagedSource):
         try:
             message = decode_message(sample.payload.to_bytes(), ToggleMessage, str(sample.key_expr))
             event = to_toggle_event(message, key_expr=str(sample.key_expr), timestamp_s=arrived_s)
+            if self.accept is not None and event.finger not in self.accept:
+                raise InvalidInputError(f"{sample.key_expr}: unknown {event.finger!r}; known: {', '.join(self.accept)}")
         except InvalidInputError as error:
             with self._lock:
                 self.malformed += 1
