@@ -356,3 +356,19 @@ def test_guided_calibration_over_zenoh_from_another_process(tmp_path: Path, caps
         f"guided session {guided['duration_s']:.1f} s source time, {wall_s:.1f} s wall (speed {speed}), "
         f"at most {guided['max_lag_s']:.2f} s behind"
     )
+
+
+def test_frames_without_a_device_time_are_timed_by_their_send_time(allegro: Any) -> None:
+    """The Manus ROS 2 message has no sample time: the session clocks such frames by the sender's send time."""
+    from respilot.frames import HandFrame
+    from respilot.live.buffer import ReceivedFrame
+
+    library = load_pose_library(hand=allegro)
+    scripted = _ScriptedOperator()
+    session = GuidedSession(library, prompters=(scripted,))
+    angles = library.poses[0].human_angles_rad
+    for k in range(int(10 * RATE_HZ)):  # the first pose, held, frames stamped only by their send time
+        session.on_received(ReceivedFrame(HandFrame(5.0 + k, angles), k, 1000.0 + k / RATE_HZ, float("nan")))
+    result = session.run(timeout_s=60.0)
+    assert [s.pose_id for s in result.samples] == [library.poses[0].id]  # taken: the clock was the send time
+    assert result.quit

@@ -75,6 +75,7 @@ def test_glove_sim_process_to_ros2_source() -> None:
         )  # fmt: skip
         assert wait_until(lambda: source.received > 0, 60.0), "no glove message arrived"
         assert source.status == "live"
+        assert wait_until(lambda: list(source.publishers.values()) == ["manus_ros2"], 10.0)  # the glove's graph token
         _, stderr = process.communicate(timeout=60.0)
         assert process.returncode == 0, stderr
         assert "sent 120 left glove samples as ros2 to 0/manus_glove_1/manus_ros2_msgs::msg::dds_::ManusGlove_/RIHS01_" in stderr
@@ -91,7 +92,9 @@ def test_glove_sim_process_to_ros2_source() -> None:
             np.testing.assert_allclose(frame.keypoints_palm_m, hand.keypoints(angles), rtol=0, atol=1e-12)
         assert all(b.frame.timestamp_s >= a.frame.timestamp_s for a, b in itertools.pairwise(got))
         assert abs(got[-1].t_sent_s - time.time()) < 60.0  # the attachment's epoch send time
-        assert wait_until(lambda: source.status == "stalled", 10.0)
+        # the glove process is gone, and with it its node in the ROS 2 graph: disconnected, not just quiet
+        assert wait_until(lambda: source.status == "disconnected", 10.0), source.status
+        assert "manus_ros2 stopped publishing /manus_glove_1" in source.disconnect_reason and not source.publishers
         source.close()
     finally:
         session.close()

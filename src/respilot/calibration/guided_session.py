@@ -85,9 +85,12 @@ class GuidedSession:
         self._frames.put((float(t_source_s), glove_angles_rad, keypoints_palm_m, float(t_sent_s)))
 
     def on_received(self, received: Any) -> None:
-        """A :class:`~respilot.transport.sources.ReceivedFrame` arrived (a ZenohFrameSource's ``on_frame``)."""
+        """A :class:`~respilot.live.buffer.ReceivedFrame` arrived (a live source's ``on_frame``). Its clock is the
+        device's sample time; a source without one (the Manus ROS 2 message has none) gives the sender's send
+        time, else the arrival time."""
         frame = received.frame
-        self.put_frame(received.t_source_s, frame.glove_angles_rad, frame.keypoints_palm_m, received.t_sent_s)
+        t_s = next((t for t in (received.t_source_s, received.t_sent_s) if math.isfinite(t)), frame.timestamp_s)
+        self.put_frame(t_s, frame.glove_angles_rad, frame.keypoints_palm_m, received.t_sent_s)
 
     def _show(self, index: int, text: str) -> None:
         if index < 0:  # progress of the current pose, or the end: shown with the last pose

@@ -32,8 +32,9 @@ from respilot.errors import InvalidInputError
 from respilot.live.buffer import LiveFrameSource, ReceivedFrame
 from respilot.live.manus import ManusSample, ManusSettings, sample_to_frame
 from respilot.live.manus_skeleton import RawNode
-from respilot.transport.keys import ros2_topic_key
+from respilot.transport.keys import dds_type_name, ros2_topic_key
 from respilot.transport.ros2 import GID_SIZE, parse_rmw_attachment, rmw_attachment
+from respilot.transport.ros2_graph import ADMIN_SPACE, Ros2GraphPresence, parse_token
 
 __all__ = [
     "DEFAULT_TOPIC",
@@ -184,6 +185,9 @@ class ManusRos2Publisher:
             congestion_control=zenoh.CongestionControl.BLOCK if block else zenoh.CongestionControl.DROP,
             express=True,
         )
+        # in the ROS 2 graph as the vendor's node is: its liveliness tokens go when the glove goes
+        self.graph = Ros2GraphPresence(session, "manus_ros2", domain_id=domain_id)
+        self.graph.add_publisher(topic, MANUS_GLOVE_TYPE, type_hash or manus_glove_type_hash())
 
     def publish(self, sample: ManusSample) -> int:
         """Send ``sample``; returns its sequence number."""
@@ -198,6 +202,7 @@ class ManusRos2Publisher:
         if self.publisher is not None:
             self.publisher.undeclare()
             self.publisher = None
+            self.graph.close()
 
 
 class ManusRos2Source(LiveFrameSource):
@@ -214,6 +219,10 @@ class ManusRos2Source(LiveFrameSource):
     A message that cannot be decoded or converted (another definition, a missing channel, the other glove)
     is counted in ``malformed`` with the reason in ``last_error``; it never raises into Zenoh's thread.
     ``t_sent_s`` of a received frame is the attachment's send time (epoch seconds; NaN without one).
+
+    The source also watches the ROS 2 graph (rmw_zenoh's liveliness tokens, :mod:`respilot.transport.ros2_graph`):
+    when the last publisher of the topic leaves it (the vendor's node stopped, its machine went away) the status
+    is ``disconnected``, naming the node; ``publishers`` lists the nodes publishing the topic now.
     """
 
     def __init__(
@@ -235,7 +244,27 @@ class ManusRos2Source(LiveFrameSource):
         self.description = self.key_expr
         self._count = 0
         manus_typestore()  # build the type store here, not on Zenoh's thread at the first sample
+        self._topic = "/" + topic.strip("/")
+        self.publishers: dict[str, str] = {}  # liveliness key -> node name
+        self._graph: Any = session.liveliness().declare_subscriber(f"{ADMIN_SPACE}/{domain_id}/**", self._on_token, history=True)
         self._subscriber: Any = session.declare_subscriber(self.key_expr, self._on_sample)
+
+    def _on_token(self, sample: Any) -> None:
+        import zenoh
+
+        key = str(sample.key_expr)
+        try:
+            entity = parse_token(key)
+        except (InvalidInputError, ValueError):
+            return  # not a ROS 2 entity we can read
+        if entity.kind != "MP" or entity.topic != self._topic or entity.type_name != dds_type_name(MANUS_GLOVE_TYPE):
+            return
+        if sample.kind == zenoh.SampleKind.DELETE:
+            node = self.publishers.pop(key, entity.node_name)
+            if not self.publishers:
+                self._disconnect(f"the glove's node {node} stopped publishing {self._topic}")
+        else:
+            self.publishers[key] = entity.node_name
 
     def _on_sample(self, sample: Any) -> None:
         arrived_s = self.clock()
@@ -260,6 +289,7 @@ class ManusRos2Source(LiveFrameSource):
         """Stop receiving (idempotent)."""
         if self._subscriber is not None:
             self._subscriber.undeclare()
+            self._graph.undeclare()
             self._subscriber = None
 
     def __enter__(self) -> ManusRos2Source:
