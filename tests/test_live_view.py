@@ -294,3 +294,14 @@ def test_teleop_serves_the_view_while_it_runs(tmp_path: Path, capsys: pytest.Cap
     assert len(load_command_recording(tmp_path / "c.npz").t) > 100
     assert main([*argv, "--view", "--view-port", "0"]) == 2
     assert "--view-port must be 1-65535" in capsys.readouterr().err
+
+
+def test_a_glove_only_frame_is_drawn_on_a_model_hand(hand: RobotHand) -> None:
+    from tests.waiting import wait_until
+
+    angles = pinch_pose("index")
+    with LiveView(hand, port=free_tcp_port(), host="127.0.0.1") as live:
+        live.on_frame(HandFrame(0.0, np.asarray(angles)))
+        joints = live.scene._joints
+        assert wait_until(lambda: joints.visible and np.asarray(joints.points).shape == (21, 3), 10.0)
+        np.testing.assert_allclose(joints.points, HumanHand().keypoints(np.asarray(angles)), atol=1e-6)

@@ -27,6 +27,7 @@ from numpy.typing import NDArray
 
 from respilot.errors import ConfigError, InvalidInputError, RespilotError
 from respilot.frames import N_KEYPOINTS, HandFrame
+from respilot.hands.human import HumanHand
 from respilot.hands.robot import RobotHand
 from respilot.pipeline.controller import Command
 from respilot.pipeline.core import PipelineResult
@@ -103,6 +104,7 @@ class LiveView:
         self._gui()
         # the newest values; the loop's callbacks only replace these references
         self._frame: HandFrame | None = None
+        self._hand_model: HumanHand | None = None
         self._result: PipelineResult | None = None
         self._command: Command | None = None
         self._calibration: CalibrationPose | None = None
@@ -273,6 +275,12 @@ class LiveView:
         self._drawn[key] = value
         return True
 
+    def _model_hand(self) -> HumanHand:
+        """The human hand model that draws glove-only frames (the default 19 cm hand)."""
+        if self._hand_model is None:
+            self._hand_model = HumanHand()
+        return self._hand_model
+
     def _push(self) -> None:
         frame, result, command, calibration = self._frame, self._result, self._command, self._calibration
         constrained: frozenset[str] = frozenset()
@@ -282,7 +290,9 @@ class LiveView:
             constrained = command.constrained
         scene = self.scene
         with self.server.atomic():
-            keypoints = frame.keypoints_palm_m if frame is not None else None
+            keypoints = None if frame is None else frame.keypoints_palm_m
+            if frame is not None and keypoints is None and frame.glove_angles_rad is not None:
+                keypoints = self._model_hand().keypoints(frame.glove_angles_rad)  # a glove without a skeleton
             if calibration is not None and calibration.human_keypoints_m is not None:
                 keypoints = calibration.human_keypoints_m
             if self._changed("keypoints", keypoints):
@@ -347,7 +357,7 @@ def _status_text(
     if frame is None:
         lines.append("waiting for the first frame")
     else:
-        keypoints = "" if frame.keypoints_palm_m is not None else " (no keypoints: glove angles only)"
+        keypoints = "" if frame.keypoints_palm_m is not None else " (glove angles only: drawn on a model hand)"
         lines.append(f"frames: {frames_seen}, newest t = {frame.timestamp_s:.3f} s{keypoints}")
     if command is not None:
         lines.append(
