@@ -361,7 +361,7 @@ def test_guided_calibration_over_zenoh_from_another_process(tmp_path: Path, caps
 def test_frames_without_a_device_time_are_timed_by_their_send_time(allegro: Any) -> None:
     """The Manus ROS 2 message has no sample time: the session clocks such frames by the sender's send time."""
     from respilot.frames import HandFrame
-    from respilot.live.buffer import ReceivedFrame
+    from respilot.io.live_frames import ReceivedFrame
 
     library = load_pose_library(hand=allegro)
     scripted = _ScriptedOperator()

@@ -22,7 +22,7 @@ from respilot.errors import ConfigError, InvalidInputError
 from respilot.frames import HandFrame
 from respilot.glove import MANUS_NAMES
 from respilot.hands.human import HumanHand
-from respilot.live.buffer import LiveFrameSource, ReceivedFrame
+from respilot.io.live_frames import LiveFrameSource, ReceivedFrame
 from respilot.live.glove_sim import SimulatedGlove
 from respilot.live.jsonl import ManusJsonlSource, sample_to_json
 from respilot.live.manus import ManusSettings

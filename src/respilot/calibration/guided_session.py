@@ -85,7 +85,7 @@ class GuidedSession:
         self._frames.put((float(t_source_s), glove_angles_rad, keypoints_palm_m, float(t_sent_s)))
 
     def on_received(self, received: Any) -> None:
-        """A :class:`~respilot.live.buffer.ReceivedFrame` arrived (a live source's ``on_frame``). Its clock is the
+        """A :class:`~respilot.io.live_frames.ReceivedFrame` arrived (a live source's ``on_frame``). Its clock is the
         device's sample time; a source without one (the Manus ROS 2 message has none) gives the sender's send
         time, else the arrival time."""
         frame = received.frame

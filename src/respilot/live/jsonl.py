@@ -3,7 +3,7 @@
 Where this sits: a glove bridge that is not on ROS 2 (the vendor's SDK sample in another language, a
 logger, ``respilot glove-sim --format jsonl``) writes one JSON object per line; :class:`ManusJsonlSource`
 reads the lines on its own thread, converts each with :func:`respilot.live.manus.sample_to_frame` and keeps
-the newest frame (:class:`~respilot.live.buffer.LiveFrameSource`). One line::
+the newest frame (:class:`~respilot.io.live_frames.LiveFrameSource`). One line::
 
     {"side": "Right", "ergonomics": {"ThumbMCPSpread": 12.5, ...}, "timestamp": 12.345, "seq": 17,
      "raw_nodes": [{"node_id": 0, "parent_node_id": 0, "joint_type": "Invalid", "chain_type": "Hand",
@@ -34,7 +34,7 @@ from pathlib import Path
 from typing import IO, Any
 
 from respilot.errors import ConfigError, InvalidInputError
-from respilot.live.buffer import LiveFrameSource, ReceivedFrame
+from respilot.io.live_frames import LiveFrameSource, ReceivedFrame
 from respilot.live.manus import ManusSample, ManusSettings, sample_to_frame
 from respilot.live.manus_skeleton import RawNode
 
@@ -151,7 +151,7 @@ class ManusJsonlSource(LiveFrameSource):
     Args:
         stream: a path, ``-`` (stdin), ``tcp://host:port``, or an open binary stream.
         settings: the operator's :class:`~respilot.live.manus.ManusSettings`.
-        stall_timeout_s, keep, clock, on_frame: as for :class:`~respilot.live.buffer.LiveFrameSource`.
+        stall_timeout_s, keep, clock, on_frame: as for :class:`~respilot.io.live_frames.LiveFrameSource`.
         connect_timeout_s: how long to wait for a TCP server [s].
         max_line_bytes: longer lines are malformed (and skipped to their end).
     """

@@ -6,7 +6,7 @@ as ``/manus_glove_0`` and ``/manus_glove_1``. On rmw_zenoh those samples are Zen
 its encapsulation header, plus rmw_zenoh's attachment (sequence number, send time, publisher id).
 :class:`ManusRos2Source` subscribes there with no ROS 2 installation, decodes with rosbags
 (:func:`decode_manus_glove`), converts with :func:`respilot.live.manus.sample_to_frame` and keeps the newest
-frame (:class:`~respilot.live.buffer.LiveFrameSource`; the attachment's sequence number orders frames, its
+frame (:class:`~respilot.io.live_frames.LiveFrameSource`; the attachment's sequence number orders frames, its
 publisher id tells a restarted node from a late message). :class:`ManusRos2Publisher` is the other end,
 for the simulated glove and tests.
 
@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from respilot.errors import InvalidInputError
-from respilot.live.buffer import LiveFrameSource, ReceivedFrame
+from respilot.io.live_frames import LiveFrameSource, ReceivedFrame
 from respilot.live.manus import ManusSample, ManusSettings, sample_to_frame
 from respilot.live.manus_skeleton import RawNode
 from respilot.transport.keys import dds_type_name, ros2_topic_key
@@ -214,7 +214,7 @@ class ManusRos2Source(LiveFrameSource):
         settings: the operator's :class:`~respilot.live.manus.ManusSettings` (side, spread signs, zero offsets).
         domain_id: the ROS 2 domain id.
         type_hash: the exact type hash to subscribe to (None: any).
-        stall_timeout_s, keep, clock, on_frame: as for :class:`~respilot.live.buffer.LiveFrameSource`.
+        stall_timeout_s, keep, clock, on_frame: as for :class:`~respilot.io.live_frames.LiveFrameSource`.
 
     A message that cannot be decoded or converted (another definition, a missing channel, the other glove)
     is counted in ``malformed`` with the reason in ``last_error``; it never raises into Zenoh's thread.

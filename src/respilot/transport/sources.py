@@ -2,7 +2,7 @@
 
 Where this sits: a glove or tracker publishes :class:`~respilot.transport.messages.HandFrameMessage` s on
 ``respilot/<robot>/hand_frame``; :class:`ZenohFrameSource` subscribes, decodes each on Zenoh's thread and
-keeps the newest (in a :class:`~respilot.live.buffer.LiveFrameSource`, the base of every live source), which
+keeps the newest (in a :class:`~respilot.io.live_frames.LiveFrameSource`, the base of every live source), which
 :class:`~respilot.pipeline.loop.LoopRunner` takes with ``poll``. Each frame is
 stamped with this process's ``time.monotonic()`` when it arrived (the device's own time is kept in the
 message), so the frame times are on the host's clock whatever the device's clock says. A payload that
@@ -24,8 +24,8 @@ from collections.abc import Callable, Collection
 from typing import Any, ClassVar
 
 from respilot.errors import InvalidInputError
+from respilot.io.live_frames import FRAME_SOURCE_STATUSES, LiveFrameSource, ReceivedFrame
 from respilot.io.toggle_events import ContextManagedSource, ToggleEvent
-from respilot.live.buffer import FRAME_SOURCE_STATUSES, LiveFrameSource, ReceivedFrame
 from respilot.transport.keys import hand_frame_key, toggle_key
 from respilot.transport.messages import HandFrameMessage, ToggleMessage, decode_message, to_hand_frame, to_toggle_event
 
@@ -35,7 +35,7 @@ __all__ = ["FRAME_SOURCE_STATUSES", "ReceivedFrame", "ZenohFrameSource", "ZenohT
 class ZenohFrameSource(LiveFrameSource):
     """The newest hand frame received on ``respilot/<robot>/hand_frame`` (a :class:`~respilot.pipeline.loop.FrameSource`).
 
-    A :class:`~respilot.live.buffer.LiveFrameSource`: counters, :attr:`status`, :attr:`latest`,
+    A :class:`~respilot.io.live_frames.LiveFrameSource`: counters, :attr:`status`, :attr:`latest`,
     :meth:`origin_of` and the reorder rule (the frame with the highest ``seq`` is kept) come from there.
 
     Args:
