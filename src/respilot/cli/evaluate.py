@@ -198,3 +198,6 @@ def register(commands: argparse._SubParsersAction) -> None:  # type: ignore[type
     )
     tasks.add_argument("--jobs", type=int, default=None, help="runs at once, one process each (default: the CPUs available)")
     tasks.set_defaults(run=run_tasks)
+    from respilot.cli import evaluate_filters
+
+    evaluate_filters.register(evaluations)

@@ -78,12 +78,36 @@ def live_toggles(args: argparse.Namespace, scripted: Any) -> list[Any]:
     return toggles
 
 
+def controller_config(args: argparse.Namespace) -> Any:
+    """The control loop's settings from --rate, --speed-limit and the filter options."""
+    from respilot.pipeline import ControllerConfig
+    from respilot.pipeline.one_euro import OneEuroSettings
+
+    tuned = {"--one-euro-min-cutoff": args.one_euro_min_cutoff, "--one-euro-beta": args.one_euro_beta}
+    if args.filter == "exponential":
+        given = [option for option, value in tuned.items() if value is not None]
+        if given:
+            raise ConfigError(f"{' and '.join(given)} set the One Euro filter: add --filter one-euro")
+        return ControllerConfig(control_rate_hz=args.rate, max_joint_speed_rad_s=args.speed_limit)
+    defaults = OneEuroSettings()
+    settings = OneEuroSettings(
+        min_cutoff_hz=defaults.min_cutoff_hz if args.one_euro_min_cutoff is None else args.one_euro_min_cutoff,
+        beta=defaults.beta if args.one_euro_beta is None else args.one_euro_beta,
+    )
+    return ControllerConfig(
+        control_rate_hz=args.rate, max_joint_speed_rad_s=args.speed_limit, filter="one_euro", one_euro=settings
+    )
+
+
 def run(args: argparse.Namespace) -> int:
     from respilot.calibration.file import load_calibration
     from respilot.factory import build_pipeline, build_retargeter, human_hand_of, pipeline_recipe, resolve_config
     from respilot.io.recording import check_side, check_timeline, load_recording
-    from respilot.pipeline import Controller, ControllerConfig, LoopRunner, ProcessWorker, RecordedFrames, RecordingSink
+    from respilot.pipeline import Controller, LoopRunner, ProcessWorker, RecordedFrames, RecordingSink
 
+    config = controller_config(args)  # bad filter settings are named before anything is built
+    if args.filter != "exponential" and args.sim:
+        raise ConfigError("--filter one-euro applies to runs without --sim (the simulated hand's loop filters exponentially)")
     hand = load_hand(args)
     # a task's scripted operator comes with its calibration: Res-GP by default there too
     scripted_task = args.sim and args.recording is None and args.source == "recording"
@@ -170,7 +194,6 @@ def run(args: argparse.Namespace) -> int:
     if in_process:
         print("starting the retargeting worker process ...", file=sys.stderr, flush=True)
         pipeline = ProcessWorker(recipe)
-    config = ControllerConfig(control_rate_hz=args.rate, max_joint_speed_rad_s=args.speed_limit)
     sink: Any = RecordingSink(args.out, hand.joint_names, fingers=fingers, time_offset_s=t0)
     recorder = None
     if args.mcap is not None:
@@ -269,6 +292,22 @@ def register(commands: argparse._SubParsersAction) -> None:  # type: ignore[type
     )
     teleop.add_argument("--rate", type=float, default=300.0, help="control rate [Hz] (default 300)")
     teleop.add_argument("--speed-limit", type=float, help="per-joint command speed limit [rad/s]")
+    teleop.add_argument(
+        "--filter",
+        choices=("exponential", "one-euro"),
+        default="exponential",
+        help="command filter: the paper's exponential filter (default; 0.33 s time constant) or the speed-adaptive "
+        "One Euro filter (smooth at rest, little lag on fast motions)",
+    )
+    teleop.add_argument(
+        "--one-euro-min-cutoff", type=float, metavar="HZ", help="with --filter one-euro: its cutoff at rest [Hz] (default 0.4)"
+    )
+    teleop.add_argument(
+        "--one-euro-beta",
+        type=float,
+        metavar="HZ_PER_RAD_S",
+        help="with --filter one-euro: how fast its cutoff rises with joint speed [Hz per rad/s] (default 1.2)",
+    )
     teleop.add_argument(
         "--realtime",
         action="store_true",

@@ -10,14 +10,14 @@ import sys
 from typing import Any
 
 from respilot.cli.glove_sim import build_live_source
-from respilot.cli.teleop import live_toggles, report
+from respilot.cli.teleop import controller_config, live_toggles, report
 from respilot.cli.view_options import chain, close_view, open_view, with_view
 
 
 def run_live(args: argparse.Namespace, hand: Any, method: str, pipeline: Any) -> int:
     """Frames and toggles from Zenoh (``respilot/<robot>/...``), on the wall clock for ``--duration`` seconds."""
     from respilot.cli.network import open_network_session
-    from respilot.pipeline import Controller, ControllerConfig, FanOutSink, LoopRunner, Pipeline, RecordingSink
+    from respilot.pipeline import Controller, FanOutSink, LoopRunner, Pipeline, RecordingSink
     from respilot.transport.sinks import ZenohStatusPublisher
     from respilot.transport.sources import ZenohToggleSource
     from respilot.transport.status import StatusMonitor, print_status
@@ -44,8 +44,7 @@ def run_live(args: argparse.Namespace, hand: Any, method: str, pipeline: Any) ->
 
             recorder = McapRecorder(args.mcap, hand.joint_names, fingers, side=args.side)
             sink = FanOutSink(sink, recorder)
-        config = ControllerConfig(control_rate_hz=args.rate, max_joint_speed_rad_s=args.speed_limit)
-        controller = Controller(hand, config)
+        controller = Controller(hand, controller_config(args))
         if recorder is not None:
             monitor.listeners.append(recorder.write_status)
         if args.publish:

@@ -1,7 +1,7 @@
 """The real-time teleoperation pipeline: Algorithm 2, the retargeting worker, the control loop, safety.
 
 source --HandFrame--> worker (Pipeline: toggles -> retargeter -> constraints) --q_c--> Controller
-(exponential filter at the control rate, stale-input hold, speed limit) --command--> sink
+(exponential or One Euro filter at the control rate, stale-input hold, speed limit) --command--> sink
 
 The control loop (:class:`LoopRunner`) ticks on its own clock and never waits for a solve: on the wall
 clock the pipeline runs on a worker thread or, so that a CPU-bound solve cannot delay a tick through the
@@ -13,6 +13,7 @@ from respilot.pipeline.core import Pipeline, PipelineResult, StageTimings
 from respilot.pipeline.filter import ExponentialFilter
 from respilot.pipeline.latency import LatencyHistogram
 from respilot.pipeline.loop import FrameSource, LoopRunner, RecordedFrames, RunStats
+from respilot.pipeline.one_euro import OneEuroFilter, OneEuroSettings
 from respilot.pipeline.process_worker import ProcessWorker, WorkerStartError
 from respilot.pipeline.sinks import CommandSink, FanOutSink, InMemorySink, RecordingSink, load_command_recording
 from respilot.pipeline.worker import InlineWorker, RetargetingWorker, ThreadedWorker, WorkerOutput
@@ -29,6 +30,8 @@ __all__ = [
     "InlineWorker",
     "LatencyHistogram",
     "LoopRunner",
+    "OneEuroFilter",
+    "OneEuroSettings",
     "Pipeline",
     "PipelineResult",
     "ProcessWorker",

@@ -1,7 +1,8 @@
 """The control side of teleoperation: the latest q_c, filtered at the control rate, made safe to send.
 
 The control loop ticks at the control rate (300 Hz by default), on its own clock, whether or not a new
-q_c has arrived: each tick moves q_target toward the latest q_c with the exponential filter, optionally
+q_c has arrived: each tick moves q_target toward the latest q_c with the exponential filter of the paper
+(or, with ``filter="one_euro"``, the speed-adaptive filter of :mod:`respilot.pipeline.one_euro`), optionally
 limits each joint's change per tick, and holds the last command when the input has gone stale. Staleness
 is judged on the control clock only: how long ago (control time) the frame behind the latest q_c was
 received. Every command is finite and inside the joint limits.
@@ -9,8 +10,8 @@ received. Every command is finite and inside the joint limits.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import NamedTuple
+from dataclasses import dataclass, field
+from typing import Literal, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -20,8 +21,12 @@ from respilot.hands.robot import RobotHand
 from respilot.optim.report import Status
 from respilot.pipeline.core import PipelineResult
 from respilot.pipeline.filter import ExponentialFilter
+from respilot.pipeline.one_euro import OneEuroFilter, OneEuroSettings
 
-__all__ = ["Command", "Controller", "ControllerConfig"]
+__all__ = ["FILTERS", "Command", "Controller", "ControllerConfig"]
+
+FILTERS = ("exponential", "one_euro")
+"""The command filters: the paper's exponential filter (the default) and the speed-adaptive One Euro filter."""
 
 
 @dataclass(frozen=True)
@@ -31,20 +36,30 @@ class ControllerConfig:
     filter_alpha: exponential filter weight per tick (the paper: 0.01 at 300 Hz).
     stale_timeout_s: with no new q_c for this long (control clock) the command is held (status ``stale``).
     max_joint_speed_rad_s: optional per-joint speed limit of the command (None: the filter alone).
+    filter: ``exponential`` (the paper's, with ``filter_alpha``) or ``one_euro`` (with ``one_euro``).
+    one_euro: the One Euro filter's cutoffs and beta (used with ``filter="one_euro"``).
     """
 
     control_rate_hz: float = 300.0
     filter_alpha: float = 0.01
     stale_timeout_s: float = 0.25
     max_joint_speed_rad_s: float | None = None
+    filter: Literal["exponential", "one_euro"] = "exponential"
+    one_euro: OneEuroSettings = field(default_factory=OneEuroSettings)
 
     def __post_init__(self) -> None:
+        if self.filter not in FILTERS:
+            raise ConfigError(f"unknown command filter {self.filter!r}; known: {', '.join(FILTERS)}")
+        if not isinstance(self.one_euro, OneEuroSettings):
+            raise ConfigError(f"one_euro must be OneEuroSettings, got {type(self.one_euro).__name__}")
         if not (np.isfinite(self.control_rate_hz) and self.control_rate_hz > 0):
             raise ConfigError(f"control_rate_hz must be positive, got {self.control_rate_hz}")
         if not (np.isfinite(self.stale_timeout_s) and self.stale_timeout_s > 0):
             raise ConfigError(f"stale_timeout_s must be positive, got {self.stale_timeout_s}")
         if self.max_joint_speed_rad_s is not None and not self.max_joint_speed_rad_s > 0:
             raise ConfigError(f"max_joint_speed_rad_s must be positive or None, got {self.max_joint_speed_rad_s}")
+        if self.filter == "one_euro":
+            self.one_euro.check_rate(self.control_rate_hz)
 
 
 class Command(NamedTuple):
@@ -74,7 +89,12 @@ class Controller:
     def __init__(self, hand: RobotHand, config: ControllerConfig | None = None) -> None:
         self.hand = hand
         self.config = config if config is not None else ControllerConfig()
-        self.filter = ExponentialFilter(self.config.filter_alpha, hand.clip(np.zeros(hand.n_joints)))
+        initial = hand.clip(np.zeros(hand.n_joints))
+        self.filter: ExponentialFilter | OneEuroFilter
+        if self.config.filter == "one_euro":
+            self.filter = OneEuroFilter(self.config.one_euro, self.config.control_rate_hz, initial)
+        else:
+            self.filter = ExponentialFilter(self.config.filter_alpha, initial)
         self._latest_q_c = self.filter.value
         self._latest: PipelineResult | None = None
         self._received_s: float | None = None
@@ -115,7 +135,7 @@ class Controller:
         if self._max_step is not None:
             step = self._max_step * periods
             target = previous + np.clip(target - previous, -step, step)
-            self.filter.reset(target)
+            self.filter.override(target)
         target = self.hand.clip(target)
         status, message = Status.CONVERGED, ""
         if self._latest is not None and self._latest.status not in (Status.CONVERGED, Status.ROUNDOFF):

@@ -60,5 +60,9 @@ class ExponentialFilter:
         """A tick that does not move (used while the input is stale)."""
         return self._value.copy()
 
+    def override(self, value: NDArray[np.float64]) -> None:
+        """Replace the current q_target (after a speed limit clipped it); the same as ``reset(value)``."""
+        self._value = np.asarray(value, dtype=np.float64).copy()
+
     def reset(self, value: NDArray[np.float64] | None = None) -> None:
         self._value = (self._initial if value is None else np.asarray(value, dtype=np.float64)).copy()
