@@ -201,3 +201,6 @@ def register(commands: argparse._SubParsersAction) -> None:  # type: ignore[type
     from respilot.cli import evaluate_filters
 
     evaluate_filters.register(evaluations)
+    from respilot.cli.evaluate_fidelity import register_fidelity
+
+    register_fidelity(evaluations)

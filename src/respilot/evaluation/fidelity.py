@@ -1,0 +1,250 @@
+"""The fidelity evaluation: each method's pipeline on each operator sequence, frame by frame, scored on
+pinches, smoothness and self-collision (``respilot evaluate fidelity``).
+
+Data path: human frames (100 Hz; glove angles and keypoints) -> the method's pipeline (Algorithm 2,
+nothing toggled: the baselines and Res-GP as they are; a method with its own pinch-intent stage shows
+up through each result's R_c) -> q_c per frame -> the robot's tip keypoints and collision proxies ->
+:mod:`~respilot.evaluation.fidelity_metrics` and :mod:`~respilot.evaluation.self_collision`.
+Sequences are the synthetic operators' workspace sweeps (which pinch each finger near and far from the
+palm) and, optionally, real recordings.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from respilot.calibration.model import Calibration
+from respilot.errors import InvalidInputError, MissingInputError
+from respilot.evaluation.fidelity_metrics import (
+    APART_M,
+    PINCH_FINGERS,
+    PINCH_M,
+    human_gaps_m,
+    pinch_metrics,
+    pool,
+    robot_gaps_m,
+    smoothness_metrics,
+)
+from respilot.evaluation.operators import OperatorProfile
+from respilot.evaluation.self_collision import SelfCollisionModel
+from respilot.factory import CALIBRATED, build_pipeline
+from respilot.frames import HandFrame
+from respilot.hands.robot import RobotHand
+from respilot.optim.report import Status
+from respilot.pipeline.core import Pipeline
+
+DEFAULT_METHODS: tuple[str, ...] = ("hkvm", "dexpilot", "resgp")
+MIN_FRAMES = 10
+
+
+@dataclass
+class FidelitySequence:
+    """One operator's frames (with glove angles and keypoints) and their calibration, if any."""
+
+    name: str
+    frames: list[HandFrame]
+    calibration: Calibration | None = None
+    skipped_frames: int = 0
+
+
+@dataclass
+class Trace:
+    """One method on one sequence, frame by frame: what the figure and the metrics read."""
+
+    t_s: NDArray[np.float64]
+    human_gap_m: NDArray[np.float64]
+    robot_gap_m: NDArray[np.float64]
+    engaged: NDArray[np.bool_]
+    q_rad: NDArray[np.float64]
+    collisions: list[list[tuple[str, str]]] = field(default_factory=list)
+    held_frames: int = 0
+    collision_depths_m: list[float] = field(default_factory=list)
+    """The deepest interpenetration of each colliding frame [m]."""
+
+
+def operator_sequence(profile: OperatorProfile, hand: RobotHand, *, passes: int = 3, calibrate: bool = True) -> FidelitySequence:
+    """A synthetic operator's workspace sweep as frames, with their calibration (``calibrate``: for the learned methods)."""
+    from respilot.evaluation.sweep import workspace_sweep
+    from respilot.evaluation.workspace_eval import calibrate_profile
+
+    calibration = calibrate_profile(profile, hand) if calibrate else None
+    t_s, angles = workspace_sweep(profile, passes=passes)
+    keypoints = profile.operator.hand.keypoints(angles)
+    frames = [HandFrame(float(t), a, k) for t, a, k in zip(t_s, angles, keypoints, strict=True)]
+    return FidelitySequence(profile.name, frames, calibration)
+
+
+def recording_sequence(
+    path: str | Path, hand: RobotHand, *, calibration: str | Path | None = None, side: str = "right", name: str | None = None
+) -> FidelitySequence:
+    """A recording (``respilot retarget``'s input format) completed in batch to both halves, with its operator's
+    calibration if given (needed by the learned methods). Unusable frames are left out and counted.
+
+    Raises:
+        InvalidInputError, CalibrationError: an unreadable recording or calibration, too few usable frames.
+    """
+    from respilot.calibration.file import load_calibration
+    from respilot.config.load import load_config
+    from respilot.factory import human_hand_of
+    from respilot.io.recording import check_side, load_recording
+
+    loaded = None if calibration is None else load_calibration(calibration, hand=hand)
+    human = human_hand_of(loaded.settings if loaded is not None else load_config("hkvm"))
+    source = load_recording(path)
+    check_side(source, side, path)
+    recording = source.completed(human, side=side)
+    frames, skipped = [], 0
+    for i in range(len(recording)):
+        try:
+            frame = recording.frame(i, side=side)
+        except InvalidInputError:
+            skipped += 1
+            continue
+        if frame.keypoints_palm_m is None or frame.glove_angles_rad is None:
+            skipped += 1
+            continue
+        frames.append(frame)
+    if len(frames) < MIN_FRAMES:
+        raise InvalidInputError(f"{path}: only {len(frames)} usable frames of {len(recording)} (need at least {MIN_FRAMES})")
+    label = name or (str(loaded.operator.get("name")) if loaded is not None and loaded.operator.get("name") else Path(path).stem)
+    return FidelitySequence(label, frames, loaded, skipped)
+
+
+def run_pipeline(pipeline: Pipeline, frames: Sequence[HandFrame], collision: SelfCollisionModel | None = None) -> Trace:
+    """Every frame through ``pipeline`` in order (fresh warm starts); the gaps, R_c and collisions per frame."""
+    hand = pipeline.hand
+    tips = [hand.fingertips[finger] for finger in ("thumb", *PINCH_FINGERS)]
+    pipeline.reset()
+    keypoints = np.stack([_keypoints(frame) for frame in frames])
+    human = human_gaps_m(keypoints)
+    q_rows, engaged_rows, tip_rows, collisions = [], [], [], []
+    held, depths_m = 0, []
+    for k, frame in enumerate(frames):
+        result = pipeline.compute_desired_q(frame)
+        held += result.status == Status.HELD
+        q_rows.append(result.q_c)
+        engaged_rows.append([finger in result.constrained for finger in PINCH_FINGERS])
+        tip_rows.append(hand.keypoint_positions(result.q_c)[tips])
+        if collision is not None:
+            pinching = {f for j, f in enumerate(PINCH_FINGERS) if human[k, j] < PINCH_M} | set(result.constrained)
+            contacts = collision.contacts(result.q_c, pinching)
+            collisions.append([(c.first, c.second) for c in contacts])
+            if contacts:
+                depths_m.append(max(c.depth_m for c in contacts))
+    t_s = np.array([frame.timestamp_s for frame in frames])
+    return Trace(
+        t_s,
+        human,
+        robot_gaps_m(np.stack(tip_rows)),
+        np.array(engaged_rows, dtype=bool),
+        np.stack(q_rows),
+        collisions,
+        held,
+        depths_m,
+    )
+
+
+def trace_metrics(trace: Trace) -> dict[str, Any]:
+    """All metrics of one method on one sequence (counts kept for pooling)."""
+    metrics = pinch_metrics(trace.t_s, trace.human_gap_m, trace.robot_gap_m, trace.engaged)
+    metrics.update(smoothness_metrics(trace.q_rad))
+    tally: dict[str, int] = {}
+    for contacts in trace.collisions:
+        for first, second in contacts:
+            key = f"{first} / {second}"
+            tally[key] = tally.get(key, 0) + 1
+    frames = len(trace.t_s)
+    colliding = sum(1 for contacts in trace.collisions if contacts)
+    metrics.update(
+        frames=frames,
+        self_collision=colliding,
+        self_collision_share=colliding / frames if frames else None,
+        collision_pairs=tally,
+        held_frames=trace.held_frames,
+        collision_depths_mm=[1e3 * depth for depth in trace.collision_depths_m],
+        median_collision_depth_mm=1e3 * float(np.median(trace.collision_depths_m)) if trace.collision_depths_m else None,
+        rate_hz=float((frames - 1) / (trace.t_s[-1] - trace.t_s[0])) if frames > 1 and trace.t_s[-1] > trace.t_s[0] else None,
+    )
+    return metrics
+
+
+def evaluate_fidelity(
+    sequences: Sequence[FidelitySequence],
+    hand: RobotHand,
+    *,
+    methods: tuple[str, ...] = DEFAULT_METHODS,
+    progress: Callable[[str], None] | None = None,
+    keep_traces: int = 1,
+) -> dict[str, Any]:
+    """Every method on every sequence: ``{"results": {method: pooled metrics}, "sequences": [...], ...}``.
+
+    The traces of the first ``keep_traces`` sequences are returned under ``"traces"`` (for the figure).
+
+    Raises:
+        MissingInputError: a learned method on a sequence without a calibration.
+    """
+    from respilot.evaluation.workspace_eval import build_method
+
+    say = progress or (lambda text: None)
+    if not sequences:
+        raise InvalidInputError("the fidelity evaluation needs at least one sequence")
+    collision = SelfCollisionModel(hand)
+    per_sequence: list[dict[str, Any]] = []
+    traces: list[dict[str, Trace]] = []
+    for index, sequence in enumerate(sequences):
+        angles = np.stack([_angles(frame) for frame in sequence.frames])
+        results: dict[str, Any] = {}
+        kept: dict[str, Trace] = {}
+        for method in methods:
+            if method in CALIBRATED and method != "joint" and sequence.calibration is None:
+                raise MissingInputError(f"method {method!r} needs a calibration for sequence {sequence.name!r} (--calibration)")
+            start = time.perf_counter()
+            retargeter = build_method(method, hand, sequence.calibration, angles)  # type: ignore[arg-type]
+            pipeline = build_pipeline(retargeter)
+            trace = run_pipeline(pipeline, sequence.frames, collision)
+            metrics = trace_metrics(trace)
+            metrics["seconds"] = time.perf_counter() - start
+            results[method] = metrics
+            if index < keep_traces:
+                kept[method] = trace
+            say(f"  {sequence.name} {method:<9} {summary_line(metrics)}")
+        per_sequence.append(
+            {"name": sequence.name, "frames": len(sequence.frames), "skipped_frames": sequence.skipped_frames, "results": results}
+        )
+        if kept:
+            traces.append(kept)
+    pooled = {method: pool([entry["results"][method] for entry in per_sequence]) for method in methods}
+    thresholds = {"pinch_m": PINCH_M, "apart_m": APART_M}
+    return {"results": pooled, "sequences": per_sequence, "thresholds": thresholds, "traces": traces}
+
+
+def summary_line(metrics: dict[str, Any]) -> str:
+    """``contact 24% overclosed 0% ...`` for progress lines."""
+
+    def percent(value: float | None) -> str:
+        return "-" if value is None else f"{100 * value:.0f}%"
+
+    return (
+        f"contact {percent(metrics['contact'])} overclosed {percent(metrics['overclosed'])} "
+        f"false {percent(metrics['false_engagement'])} flips {metrics['flips']} jerk {metrics['jerk_rms']:.4f} "
+        f"collisions {metrics['self_collision']}"
+    )
+
+
+def _keypoints(frame: HandFrame) -> NDArray[np.float64]:
+    if frame.keypoints_palm_m is None:
+        raise InvalidInputError(f"frame t={frame.timestamp_s:.3f} s has no keypoints (the pinch metrics need them)")
+    return frame.keypoints_palm_m
+
+
+def _angles(frame: HandFrame) -> NDArray[np.float64]:
+    if frame.glove_angles_rad is None:
+        raise InvalidInputError(f"frame t={frame.timestamp_s:.3f} s has no glove angles")
+    return frame.glove_angles_rad
