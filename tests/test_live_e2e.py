@@ -4,6 +4,7 @@
 
 from __future__ import annotations
 
+import socket
 import subprocess
 import sys
 import threading
@@ -14,6 +15,7 @@ import numpy as np
 import pytest
 
 from respilot.cli import main
+from tests.waiting import wait_until
 
 pytest.importorskip("zenoh")
 pytest.importorskip("mujoco")
@@ -22,10 +24,16 @@ DURATION_S = 4.0
 
 
 def _glove_sim(endpoint: str) -> subprocess.Popen[str]:
-    argv = ["glove-sim", "--format", "ros2", "--rate", "120", "--duration", "60"]  # outlasts teleop: stopped after it
-    argv += ["--connect", endpoint, "--no-multicast", "--wait", "30"]
+    """The glove listens on ``endpoint``; it publishes once teleop subscribes, for longer than teleop runs."""
+    argv = ["glove-sim", "--format", "ros2", "--rate", "120", "--duration", "60"]
+    argv += ["--listen", endpoint, "--no-multicast", "--wait", "120"]
     code = f"import sys; from respilot.cli import main; sys.exit(main({argv!r}))"
     return subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def _listening(port: int) -> bool:
+    with socket.socket() as probe:
+        return probe.connect_ex(("127.0.0.1", port)) == 0
 
 
 def _press_index_after(endpoint: str, delay_s: float, stop: threading.Event) -> None:
@@ -62,13 +70,15 @@ def test_a_simulated_glove_drives_the_simulated_hand_over_zenoh(tmp_path: Path, 
 
     calibration = tmp_path / "op.json"
     assert main(["calibrate", "--synthetic", "--out", str(calibration), "--quiet"]) == 0
-    endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
-    glove = _glove_sim(endpoint)
+    glove_port, endpoint = free_tcp_port(), f"tcp/127.0.0.1:{free_tcp_port()}"
+    glove = _glove_sim(f"tcp/127.0.0.1:{glove_port}")
+    assert wait_until(lambda: _listening(glove_port), 120.0), "the glove process did not start"  # a loaded machine is slow
     stop = threading.Event()
     pedal = threading.Thread(target=_press_index_after, args=(endpoint, 1.5, stop), daemon=True)
     pedal.start()
     out, mcap = tmp_path / "run.npz", tmp_path / "run.mcap"
-    argv = ["teleop", "--source", "manus-ros2", "--listen", endpoint, "--no-multicast", "--duration", str(DURATION_S)]
+    argv = ["teleop", "--source", "manus-ros2", "--listen", endpoint, "--connect", f"tcp/127.0.0.1:{glove_port}"]
+    argv += ["--no-multicast", "--duration", str(DURATION_S)]
     argv += ["--method", "resgp", "--calibration", str(calibration), "--sim", "rot_v", "--worker", "thread"]
     argv += ["--out", str(out), "--mcap", str(mcap)]
     try:

@@ -246,6 +246,7 @@ class ManusRos2Source(LiveFrameSource):
         manus_typestore()  # build the type store here, not on Zenoh's thread at the first sample
         self._topic = "/" + topic.strip("/")
         self.publishers: dict[str, str] = {}  # liveliness key -> node name
+        self._gone = ""  # why the topic has no publisher left (its last node's token went), or ""
         self._graph: Any = session.liveliness().declare_subscriber(f"{ADMIN_SPACE}/{domain_id}/**", self._on_token, history=True)
         self._subscriber: Any = session.declare_subscriber(self.key_expr, self._on_sample)
 
@@ -262,9 +263,11 @@ class ManusRos2Source(LiveFrameSource):
         if sample.kind == zenoh.SampleKind.DELETE:
             node = self.publishers.pop(key, entity.node_name)
             if not self.publishers:
-                self._disconnect(f"the glove's node {node} stopped publishing {self._topic}")
+                self._gone = f"the glove's node {node} stopped publishing {self._topic}"
+                self._disconnect(self._gone)
         else:
             self.publishers[key] = entity.node_name
+            self._gone = ""
 
     def _on_sample(self, sample: Any) -> None:
         arrived_s = self.clock()
@@ -284,6 +287,9 @@ class ManusRos2Source(LiveFrameSource):
             self._reject(error)
             return
         self._offer(ReceivedFrame(frame, int(seq), float(t_sent_s), float(np.nan)), arrived_s, stream=stream)
+        gone = self._gone
+        if gone:  # a sample still in flight when its node left the graph: kept, but the glove is gone
+            self._disconnect(gone)
 
     def close(self) -> None:
         """Stop receiving (idempotent)."""
