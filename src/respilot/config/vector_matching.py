@@ -4,16 +4,18 @@ from __future__ import annotations
 
 from respilot.config.schema import (
     ColdStart,
+    Config,
     HumanHandSize,
     MethodConfig,
     NewtonOptions,
     NonNegativeFloat,
     PositiveFloat,
+    PositiveInt,
     SlsqpOptions,
     Solver,
 )
 
-__all__ = ["DEXPILOT_VECTORS", "DexPilotConfig", "HKVMConfig", "VectorMatchingConfig"]
+__all__ = ["DEXPILOT_VECTORS", "Continuity", "DexPilotConfig", "HKVMConfig", "Recovery", "VectorMatchingConfig"]
 
 DEXPILOT_VECTORS: tuple[tuple[str, str], ...] = (
     ("index_tip", "thumb_tip"),
@@ -30,6 +32,45 @@ DEXPILOT_VECTORS: tuple[tuple[str, str], ...] = (
 """The 10 DexPilot vectors: finger -> thumb, finger -> finger, wrist -> tip (origin, target)."""
 
 
+class Continuity(Config, frozen=True, kw_only=True):
+    """A temporal term ``w ||q - q_prev||^2`` added to the cost of every warm-started solve (opt-in).
+
+    Eq. 1 has mirrored optima (an abduction at either limit with a small flexion of either sign, the
+    thumb tucked in or held out); when the basin the warm start tracks vanishes, the plain solve falls
+    into the other one in a single frame. With the term, the first-order condition
+    ``grad C(q) + 2 w (q - q_prev) = 0`` bounds a frame's step by ``|grad C| / (2 w)``, so the solution
+    slides to the surviving optimum over several frames instead of jumping.
+
+    Attributes:
+        weight: w [m^2/rad^2]. 0.05: the largest eq.-1 gradient component on the paths between the
+            calibration poses' optima and their mirrored-abduction optima (default human model) is
+            0.034 m^2/rad, so a frame's step is at most 0.34 rad, below the 0.5 rad of a flip (see
+            :mod:`respilot.retarget.vector_matching.continuity`).
+    """
+
+    weight: PositiveFloat = 0.05
+
+
+class Recovery(Config, frozen=True, kw_only=True):
+    """Tracking-loss recovery (opt-in): a fresh solve every few frames, and a smooth move to its basin when better.
+
+    Attributes:
+        every_frames: frames between fresh solves (from the cold-start seeds, projected Newton, no temporal term).
+        margin_rel: the fresh solution is taken when its eq.-1 cost is below ``(1 - margin_rel)`` times the
+            tracked one and it lies in another basin (a joint more than 0.05 rad away).
+        blend_s: the output moves from the tracked to the fresh solution along a smoothstep over this time
+            (from the frames' timestamps, and at most ``ceil(100 Hz x blend_s)`` frames) [s].
+    """
+
+    every_frames: PositiveInt = 10
+    margin_rel: PositiveFloat = 0.1
+    blend_s: PositiveFloat = 0.1
+
+    def __post_init__(self) -> None:
+        if self.margin_rel >= 1.0:
+            raise ValueError(f"recovery margin_rel must be in (0, 1), got {self.margin_rel}")
+
+
 class VectorMatchingConfig(MethodConfig, frozen=True, kw_only=True):
     """What every keypoint-vector-matching method shares.
 
@@ -42,6 +83,8 @@ class VectorMatchingConfig(MethodConfig, frozen=True, kw_only=True):
         cold_start: seeds and solvers of the first frame.
         newton, slsqp: the solvers' stopping rules.
         human_hand: the human model for frames that carry only glove angles.
+        continuity: the temporal term of the warm-started solves (None: off, eq. 1 as written).
+        recovery: periodic fresh solves and a smooth move to a better basin (None: off).
     """
 
     beta: PositiveFloat = 1.6
@@ -53,6 +96,8 @@ class VectorMatchingConfig(MethodConfig, frozen=True, kw_only=True):
     newton: NewtonOptions = NewtonOptions()
     slsqp: SlsqpOptions = SlsqpOptions()
     human_hand: HumanHandSize = HumanHandSize()
+    continuity: Continuity | None = None
+    recovery: Recovery | None = None
 
     def __post_init__(self) -> None:
         if not self.vectors:

@@ -10,6 +10,8 @@ is solved once more from the nearest pose's calibrated base configuration, and t
 when its cost is at most ``(1 + tie_rel)`` times the warm-started one (a basin at least as good as the
 tracked one, preferring the calibrated one in a tie). At a calibration pose the base then reaches the
 labelled configuration whatever path led there; between poses the warm start still tracks the operator.
+A base with tracking-loss recovery switched on (``recovery`` of its settings) is not restarted in the
+other basin but blended to it over the recovery's ``blend_s``, so anchoring makes no step either.
 """
 
 from __future__ import annotations
@@ -96,5 +98,8 @@ class AnchorCheck:
             return result._replace(n_evals=n_evals)
         if np.abs(anchored.q - result.q).max() > SWITCH_RAD:
             self.switches += 1
+            blend_to = getattr(base, "blend_to", None)  # a base with tracking-loss recovery moves there smoothly
+            if blend_to is not None and blend_to(anchored.q, frame.timestamp_s):
+                return result._replace(n_evals=n_evals, time_ms=result.time_ms + anchored.time_ms)
         base.restart_at(anchored.q)
         return anchored._replace(n_evals=n_evals, time_ms=result.time_ms + anchored.time_ms)

@@ -7,6 +7,9 @@ the targets ``t_i`` and weights ``w_i`` are set per frame: HKVM (paper eq. 1) is
 DexPilot chooses them from its pinch heuristics. The object is stateless apart from the current target
 and its scratch buffers; the solvers call it.
 
+An optional temporal term ``w ||q - q_ref||^2`` (:meth:`set_temporal`; off unless set, and then skipped
+entirely) is added to the value, gradient and Hessian; :meth:`vector_value` is the cost without it.
+
 The Hessian is exact: besides the Gauss-Newton term it has the residual-weighted second derivatives of
 the keypoints, which for revolute chains are ``d2p/dq_j dq_l = a_j x dp/dq_l`` when joint j is joint l or
 one of its ancestors (a_j the joint axis in the palm frame).
@@ -53,6 +56,25 @@ class WeightedVectorObjective:
         self._strict_chain = self._chain * (1.0 - np.eye(n))
         # (w @ _cross_map).reshape(3, 3) is the matrix M with M @ x = x x w (row r of M_i is e_i x e_r).
         self._cross_map = np.stack([np.cross(unit, np.eye(3)).reshape(-1) for unit in np.eye(3)])
+        self._temporal_weight = 0.0
+        self._reference = np.zeros(n)
+
+    # ------------------------------------------------------------------------------- temporal term
+    def set_temporal(self, weight: float, reference_rad: NDArray[np.float64] | None = None) -> None:
+        """Add ``weight ||q - reference||^2`` to the cost (weight 0: off; the cost is then exactly the one without it)."""
+        if not weight >= 0.0:
+            raise ValueError(f"the temporal weight must be >= 0, got {weight}")
+        self._temporal_weight = float(weight)
+        if reference_rad is not None:
+            self._reference[:] = reference_rad
+
+    def vector_value(self, q: NDArray[np.float64]) -> float:
+        """C(q) without the temporal term (paper eq. 1 for HKVM)."""
+        weight, self._temporal_weight = self._temporal_weight, 0.0
+        try:
+            return self.value(q)
+        finally:
+            self._temporal_weight = weight
 
     # ------------------------------------------------------------------------------------ targets
     def set_targets(self, targets_m: NDArray[np.float64], weights: NDArray[np.float64] | None = None) -> None:
@@ -97,7 +119,11 @@ class WeightedVectorObjective:
         """C(q)."""
         self.hand.keypoint_positions_into(q, self._positions)
         residual = self._incidence @ self._positions - self._targets
-        return float(0.5 * np.vdot(residual, self._weight_column * residual) + self.gamma * np.dot(q, q))
+        value = float(0.5 * np.vdot(residual, self._weight_column * residual) + self.gamma * np.dot(q, q))
+        if self._temporal_weight:
+            step = q - self._reference
+            value += self._temporal_weight * float(np.dot(step, step))
+        return value
 
     def value_and_gradient(self, q: NDArray[np.float64], gradient_out: NDArray[np.float64]) -> float:
         """C(q), writing dC/dq into ``gradient_out`` (n,) (the SLSQP callback form)."""
@@ -108,7 +134,12 @@ class WeightedVectorObjective:
         n = q.shape[0]
         np.matmul(pull.reshape(1, -1), self._jacobians.reshape(-1, n), out=gradient_out.reshape(1, n))
         gradient_out += (2.0 * self.gamma) * q
-        return float(0.5 * np.vdot(residual, weighted) + self.gamma * np.dot(q, q))
+        value = float(0.5 * np.vdot(residual, weighted) + self.gamma * np.dot(q, q))
+        if self._temporal_weight:
+            step = q - self._reference
+            gradient_out += (2.0 * self._temporal_weight) * step
+            value += self._temporal_weight * float(np.dot(step, step))
+        return value
 
     def value_gradient_hessian(self, q: NDArray[np.float64]) -> tuple[float, NDArray[np.float64], NDArray[np.float64]]:
         """C(q), its (n,) gradient and exact (n, n) Hessian (the BoxNewton callback form)."""
@@ -130,4 +161,10 @@ class WeightedVectorObjective:
         hessian += curvature * self._chain
         hessian += (curvature * self._strict_chain).T
         hessian.reshape(-1)[:: n + 1] += 2.0 * self.gamma
-        return float(0.5 * np.vdot(residual, weighted) + self.gamma * np.dot(q, q)), gradient, hessian
+        value = float(0.5 * np.vdot(residual, weighted) + self.gamma * np.dot(q, q))
+        if self._temporal_weight:
+            step = q - self._reference
+            gradient += (2.0 * self._temporal_weight) * step
+            hessian.reshape(-1)[:: n + 1] += 2.0 * self._temporal_weight
+            value += self._temporal_weight * float(np.dot(step, step))
+        return value, gradient, hessian
