@@ -28,6 +28,7 @@ from respilot.calibration.model import Calibration
 from respilot.config.baselines import JointConfig
 from respilot.config.learned import GPConfig, NNConfig, ResGPConfig, ResidualMethodConfig, ResNNConfig
 from respilot.config.load import METHODS, AnyMethodConfig, load_config, method_of, validated
+from respilot.config.pipeline_methods import INTENT_METHODS
 from respilot.config.schema import MethodConfig
 from respilot.constraints import ConstraintConfig, ConstraintProjector
 from respilot.errors import ConfigError, MissingInputError, UnknownNameError
@@ -35,6 +36,7 @@ from respilot.hands.human import HumanHand
 from respilot.hands.robot import RobotHand
 from respilot.io.toggles import ConstraintToggles
 from respilot.pipeline.core import Pipeline
+from respilot.pipeline.intent import PinchIntent
 from respilot.retarget.anchors import BasinAnchors
 from respilot.retarget.base import Retargeter
 from respilot.retarget.bases import build_base
@@ -47,14 +49,33 @@ __all__ = [
     "build_pipeline",
     "build_retargeter",
     "human_hand_of",
+    "intent_for",
     "method_names",
     "pipeline_recipe",
     "resolve_config",
+    "retargeting_method",
     "with_epochs",
 ]
 
 CALIBRATED = ("joint", "nn", "gp", "resnn", "resgp")
 """Methods that need an operator calibration (Joint: the operator's range of motion from it)."""
+
+
+def retargeting_method(method: str) -> str:
+    """The retargeting method of a method name (``resgp_intent`` -> ``resgp``; others unchanged)."""
+    return INTENT_METHODS.get(method, method)
+
+
+def intent_for(method: str, calibration: Calibration | str | Path | None, hand: RobotHand | None = None) -> PinchIntent | None:
+    """The pinch-intent stage of a pipeline method (None for the plain methods): the calibration's thresholds
+    (:meth:`PinchIntent.from_calibration`), or the documented defaults without one."""
+    if method not in INTENT_METHODS:
+        return None
+    if calibration is None:
+        return PinchIntent.default()
+    if not isinstance(calibration, Calibration):
+        calibration = load_calibration(calibration, hand=hand)
+    return PinchIntent.from_calibration(calibration)
 
 
 def method_names() -> tuple[str, ...]:
@@ -68,6 +89,7 @@ def resolve_config(
     """The settings of ``method``: given, from ``preset``, from the calibration (``resgp``) or the shipped preset."""
     if not isinstance(method, str):
         return validated(method)
+    method = retargeting_method(method)
     if method not in METHODS:
         raise UnknownNameError("retargeting method", method, METHODS)
     if preset is not None:
@@ -114,6 +136,8 @@ def build_retargeter(
             calibration was fitted against, a calibration without the GP baseline.
         MissingInputError: a learned method (or Joint without ``recorded_angles_rad``) without a calibration.
     """
+    if isinstance(method, str):
+        method = retargeting_method(method)
     name = method if isinstance(method, str) else method_of(method)
     try:
         return _build(method, name, hand, preset, calibration, recorded_angles_rad)
@@ -212,14 +236,16 @@ def build_pipeline(
     distance_m: float = 0.01,
     constrained: Iterable[str] = (),
     constraint: ConstraintConfig | None = None,
+    intent: PinchIntent | None = None,
 ) -> Pipeline:
     """Algorithm 2 around ``retargeter``: its hand's constraint projection (``distance_m``, the paper's 1 cm,
     unless ``constraint`` is given) and toggles of every non-thumb finger with a tip (``constrained`` on at
-    the start)."""
+    the start); ``intent``: the opt-in pinch-intent stage (:func:`intent_for`)."""
     hand = retargeter.hand
     config = constraint if constraint is not None else ConstraintConfig(distance_m=distance_m)
     fingers = tuple(f for f in hand.fingertips if f != "thumb")
-    return Pipeline(retargeter, ConstraintProjector(hand, config), ConstraintToggles(fingers, initial=tuple(constrained)))
+    toggles = ConstraintToggles(fingers, initial=tuple(constrained))
+    return Pipeline(retargeter, ConstraintProjector(hand, config), toggles, intent=intent)
 
 
 def with_epochs(config: NNConfig | ResNNConfig, epochs: int) -> NNConfig | ResNNConfig:
@@ -243,7 +269,8 @@ def _pipeline_from_recipe(
     constrained: tuple[str, ...],
 ) -> Pipeline:
     retargeter = build_retargeter(method, hand, preset=preset, calibration=calibration)
-    return build_pipeline(retargeter, distance_m=distance_m, constrained=constrained)
+    intent = intent_for(method, calibration, hand) if isinstance(method, str) else None
+    return build_pipeline(retargeter, distance_m=distance_m, constrained=constrained, intent=intent)
 
 
 def pipeline_recipe(

@@ -22,6 +22,7 @@ from respilot.cli.glove_sim import LIVE_SOURCES, add_glove_options
 from respilot.cli.network import add_network_options
 from respilot.cli.view_options import add_view_options, chain, close_view, open_view, with_view
 from respilot.config.load import METHODS
+from respilot.config.pipeline_methods import INTENT_METHODS
 from respilot.errors import ConfigError, InvalidInputError, UnknownNameError
 
 
@@ -101,7 +102,7 @@ def controller_config(args: argparse.Namespace) -> Any:
 
 def run(args: argparse.Namespace) -> int:
     from respilot.calibration.file import load_calibration
-    from respilot.factory import build_pipeline, build_retargeter, human_hand_of, pipeline_recipe, resolve_config
+    from respilot.factory import build_pipeline, build_retargeter, human_hand_of, intent_for, pipeline_recipe, resolve_config
     from respilot.io.recording import check_side, check_timeline, load_recording
     from respilot.pipeline import Controller, LoopRunner, ProcessWorker, RecordedFrames, RecordingSink
 
@@ -141,7 +142,7 @@ def run(args: argparse.Namespace) -> int:
         get_task(args.sim)  # an unknown task is named before anything is built
     calibration = load_calibration(args.calibration, hand=hand) if args.calibration else None
     scripted = args.sim and args.recording is None and not live
-    if scripted and calibration is None and method in ("resgp", "joint", "gp", "nn", "resnn"):
+    if scripted and calibration is None and method in ("resgp", "resgp_intent", "joint", "gp", "nn", "resnn"):
         from respilot.sim.run import task_calibration
 
         print("calibrating the task scripts' synthetic operator (a few seconds) ...", file=sys.stderr, flush=True)
@@ -157,7 +158,8 @@ def run(args: argparse.Namespace) -> int:
     else:
         retargeter = build_retargeter(method, hand, preset=args.preset, calibration=calibration)
         human, needs_angles = retargeter.human_hand, retargeter.needs_glove_angles
-        pipeline = build_pipeline(retargeter, distance_m=args.distance, constrained=args.constrain)
+        intent = intent_for(method, calibration, hand)
+        pipeline = build_pipeline(retargeter, distance_m=args.distance, constrained=args.constrain, intent=intent)
     if live:
         from respilot.cli.teleop_live import run_live
 
@@ -266,7 +268,11 @@ def register(commands: argparse._SubParsersAction) -> None:  # type: ignore[type
         help="command recording to write (.npz: t, q, q_c, status, constrained, joint_names; with --sim also the "
         "simulated joints, torques, object poses and the task score)",
     )
-    teleop.add_argument("--method", choices=tuple(METHODS), help="method (default: resgp with --calibration, else hkvm)")
+    teleop.add_argument(
+        "--method",
+        choices=(*METHODS, *INTENT_METHODS),
+        help="method (default: resgp with --calibration, else hkvm; resgp_intent: Res-GP with pinch intent)",
+    )
     teleop.add_argument("--preset", help="settings instead of the method's shipped preset (a name or a YAML file)")
     teleop.add_argument("--calibration", type=Path, help="operator calibration file (for joint and the learned methods)")
     teleop.add_argument(

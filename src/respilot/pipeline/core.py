@@ -1,6 +1,7 @@
 """Algorithm 2 of the paper (ComputeDesiredQ): one operator frame in, one safe q_c out.
 
-    1. update R_c from the toggle events (pedals, keys) that arrived since the last frame
+    1. update R_c from the toggle events (pedals, keys) that arrived since the last frame (opt-in: and from
+       the operator's pinches, :mod:`respilot.pipeline.intent`, which also cross-fades q_c when R_c changes)
     2. q_d = retargeter(frame)          (a base, or a base plus a residual: Res-GP is HKVM + residual GPs)
     3. q_c = constraint projection of q_d onto R_c                      (warm-started)
 
@@ -15,7 +16,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Iterable
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -25,6 +26,9 @@ from respilot.frames import HandFrame
 from respilot.io.toggles import ConstraintToggles, ToggleEvent
 from respilot.optim.report import Status
 from respilot.retarget.base import Retargeter
+
+if TYPE_CHECKING:
+    from respilot.pipeline.intent import PinchIntent
 
 __all__ = ["Pipeline", "PipelineResult", "StageTimings"]
 
@@ -52,6 +56,7 @@ class PipelineResult(NamedTuple):
         frame_timestamp_s: the frame's timestamp (source clock).
         constraint_residual_m: largest constraint violation after the projection (0 with R_c empty).
         q_d: (n,) the configuration before the constraint projection (the retargeter's output).
+        intent: with a pinch-intent stage, why R_c is what it is (``index: intent 12 mm``); else empty.
     """
 
     q_c: NDArray[np.float64]
@@ -63,6 +68,7 @@ class PipelineResult(NamedTuple):
     frame_timestamp_s: float
     constraint_residual_m: float
     q_d: NDArray[np.float64]
+    intent: str = ""
 
 
 _OK = (Status.CONVERGED, Status.ROUNDOFF)
@@ -75,9 +81,17 @@ class Pipeline:
         retargeter: any retargeter (a base, or a base plus a residual).
         projector: the constraint projection (its hand must be the retargeter's).
         toggles: the R_c state; a new one with nothing constrained by default.
+        intent: opt-in pinch intent (:mod:`respilot.pipeline.intent`): R_c from the operator's hand and the
+            toggle events, and q_c cross-faded when R_c changes. None (the default): R_c from the toggles only.
     """
 
-    def __init__(self, retargeter: Retargeter, projector: ConstraintProjector, toggles: ConstraintToggles | None = None) -> None:
+    def __init__(
+        self,
+        retargeter: Retargeter,
+        projector: ConstraintProjector,
+        toggles: ConstraintToggles | None = None,
+        intent: PinchIntent | None = None,
+    ) -> None:
         self.retargeter = retargeter
         self.hand = retargeter.hand
         self.projector = projector
@@ -85,6 +99,7 @@ class Pipeline:
             toggles if toggles is not None else ConstraintToggles(tuple(f for f in self.hand.fingertips if f != "thumb"))
         )
         self._safe_q = self.hand.clip(np.zeros(self.hand.n_joints))
+        self.intent = intent
 
     @property
     def last_safe_q(self) -> NDArray[np.float64]:
@@ -95,6 +110,8 @@ class Pipeline:
         self.retargeter.reset()
         self.projector.reset()
         self.toggles.reset()
+        if self.intent is not None:
+            self.intent.reset()
         self._safe_q = self.hand.clip(np.zeros(self.hand.n_joints))
 
     def compute_desired_q(self, frame: HandFrame, toggle_events: Iterable[ToggleEvent] = ()) -> PipelineResult:
@@ -107,8 +124,14 @@ class Pipeline:
         q_d, q_c = self._safe_q, self._safe_q
         after_toggles = after_retarget = start
         stage = "toggles"
+        constrained, why = (self.toggles.active if self.intent is None else self.intent.active), ""
         try:
             applied = tuple(self.toggles.apply(toggle_events))
+            if self.intent is not None:
+                stage = "intent"
+                constrained, why = self.intent.update(frame, applied)
+            else:
+                constrained = self.toggles.active
             after_toggles = after_retarget = clock()
             stage = "retargeter"
             result = self.retargeter.retarget(frame)
@@ -120,11 +143,15 @@ class Pipeline:
             if result.status not in _OK:
                 status, message = result.status, f"retargeter: {result.message or result.status}"
             stage = "constraints"
-            projected = self.projector.project(q_d, self.toggles.active)
+            projected = self.projector.project(q_d, constrained)
             residual_m = projected.residual_m
             if projected.status not in _OK and status in _OK:
                 status, message = projected.status, f"constraints: {projected.message or projected.status}"
             q_c = projected.q
+            if self.intent is not None:
+                q_c = self.intent.blend(q_d, q_c, self.hand.lower_rad, self.hand.upper_rad)
+                if self.projector.separation is not None:  # the blend can bring links together again
+                    q_c = self.projector.keep_clear(q_c, constrained)
         except Exception as error:  # any stage, any exception: hold the last safe command and say why
             q_c, status = self._safe_q, Status.HELD
             message = f"{stage}: {type(error).__name__} at frame t={frame.timestamp_s:.3f} s: {error}"
@@ -139,5 +166,4 @@ class Pipeline:
             constraint_ms=(end - after_retarget) * 1e3,
             total_ms=(end - start) * 1e3,
         )
-        constrained = self.toggles.active
-        return PipelineResult(q_c.copy(), status, message, constrained, applied, timings, frame.timestamp_s, residual_m, q_d)
+        return PipelineResult(q_c.copy(), status, message, constrained, applied, timings, frame.timestamp_s, residual_m, q_d, why)
