@@ -14,7 +14,7 @@ from scipy.optimize import least_squares
 from respilot.cli.evaluate_fidelity import register_fidelity
 from respilot.errors import ConfigError, InvalidInputError, ModelError
 from respilot.evaluation.fidelity_metrics import episodes, human_gaps_m, pinch_metrics, pool, smoothness_metrics
-from respilot.evaluation.self_collision import SelfCollisionModel
+from respilot.hands.collision import SelfCollisionModel
 from respilot.hands.robot import RobotHand
 
 RATE_HZ = 100.0

@@ -204,3 +204,6 @@ def register(commands: argparse._SubParsersAction) -> None:  # type: ignore[type
     from respilot.cli.evaluate_fidelity import register_fidelity
 
     register_fidelity(evaluations)
+    from respilot.cli import evaluate_continuity
+
+    evaluate_continuity.register(evaluations)

@@ -12,14 +12,21 @@ from pathlib import Path
 
 from respilot.cli.common import add_hand_options, load_hand, say
 from respilot.config.load import METHODS
+from respilot.config.pipeline_methods import INTENT_METHODS
 from respilot.errors import ConfigError
 
 
 def run_fidelity(args: argparse.Namespace) -> int:
-    from respilot.evaluation.fidelity import evaluate_fidelity, operator_sequence, recording_sequence, summary_line
+    from respilot.evaluation.fidelity import (
+        SAFE_SUFFIX,
+        evaluate_fidelity,
+        operator_sequence,
+        recording_sequence,
+        summary_line,
+    )
     from respilot.evaluation.fidelity_report import label, write_fidelity_report
     from respilot.evaluation.operators import paper_operators
-    from respilot.factory import CALIBRATED
+    from respilot.factory import CALIBRATED, retargeting_method
 
     start = time.perf_counter()
     hand = load_hand(args)
@@ -31,7 +38,7 @@ def run_fidelity(args: argparse.Namespace) -> int:
         )
     if names and len(names) != len(recordings):
         raise ConfigError(f"give one --name per --recording or none (got {len(names)} names, {len(recordings)} recordings)")
-    learned = [m for m in methods if m in CALIBRATED and m != "joint"]
+    learned = [m for m in methods if retargeting_method(m.removesuffix(SAFE_SUFFIX)) in CALIBRATED and m != "joint"]
     if recordings and learned and not calibrations:
         raise ConfigError(f"methods {', '.join(learned)} need each recording's calibration (--calibration, one per --recording)")
     if args.passes < 1:
@@ -73,7 +80,12 @@ def register_fidelity(evaluations: argparse._SubParsersAction) -> None:  # type:
         "jerk and self-collision. Writes fidelity.md, fidelity.json and fidelity.png.",
     )
     fidelity.add_argument(
-        "--methods", nargs="+", choices=tuple(METHODS), default=["hkvm", "dexpilot", "resgp"], help="default: hkvm dexpilot resgp"
+        "--methods",
+        nargs="+",
+        choices=(*METHODS, *INTENT_METHODS, *(f"{method}_safe" for method in (*METHODS, *INTENT_METHODS))),
+        default=["hkvm", "dexpilot", "resgp"],
+        help="default: hkvm dexpilot resgp; METHOD_safe: that method with the projection's self-collision stage "
+        "(1 mm clearance between the links of different fingers and the palm)",
     )
     fidelity.add_argument(
         "--operators",

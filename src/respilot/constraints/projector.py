@@ -23,6 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from respilot.constraints.problem import Kinematics, Problem
+from respilot.constraints.separation import Separation
 from respilot.constraints.settings import THUMB, ConstraintConfig, ConstraintResult
 from respilot.errors import ConfigError, InvalidInputError, UnknownNameError
 from respilot.hands.robot import RobotHand
@@ -55,6 +56,13 @@ class ConstraintProjector:
         self._problems: dict[frozenset[str], Problem] = {}
         self._q_previous: NDArray[np.float64] | None = None
         self._infeasible_key: frozenset[str] | None = None
+        margin = self.config.self_collision_margin_m
+        self.separation: Separation | None = (
+            None
+            if margin is None
+            else Separation(hand, margin, tolerance_m=self.config.tolerance_m, max_evals=self.config.max_evals)
+        )
+        """The self-collision stage (None unless ``config.self_collision_margin_m`` is set)."""
 
     def reset(self) -> None:
         """Forget the warm start (the next projection starts at its q_d)."""
@@ -99,6 +107,49 @@ class ConstraintProjector:
         return self._solve(q_d, constrained, q_init, start_s if start_s is not None else time.perf_counter())
 
     def _solve(
+        self,
+        q_d: NDArray[np.float64],
+        constrained: Collection[str],
+        q_init: NDArray[np.float64] | None,
+        start: float,
+        *,
+        closest_first: bool = False,
+    ) -> ConstraintResult:
+        result = self._solve_tips(q_d, constrained, q_init, start, closest_first=closest_first)
+        if self.separation is None or result.status is Status.HELD:
+            return result
+        warm = self.hand.clip(q_init) if q_init is not None and np.isfinite(q_init).all() else None
+        return self._separate(np.asarray(q_d, dtype=np.float64), result, self._check_fingers(constrained), start, warm)
+
+    def _separate(
+        self,
+        q_d: NDArray[np.float64],
+        result: ConstraintResult,
+        fingers: tuple[str, ...],
+        start: float,
+        warm: NDArray[np.float64] | None,
+    ) -> ConstraintResult:
+        """The self-collision stage after the fingertip constraints: ``result`` as it is when every checked pair
+        is clear; else the separated configuration, unless that broke a fingertip constraint the tip solve met."""
+        assert self.separation is not None
+        budget = self.config.time_budget_ms
+        deadline = None if budget is None else start + budget * 1e-3
+        separated = self.separation.separate(q_d, result.q, fingers, self.config.distance_m, deadline, warm)
+        if separated is None:
+            return result
+        q, n_pairs = separated
+        residual = _worst(self.residuals(q, fingers)) if fingers else 0.0
+        n_evals = result.n_evals + self.separation.last_evals
+        if not np.isfinite(q).all() or (residual > self.config.tolerance_m >= result.residual_m):
+            message = "self-collision stage: no clear configuration keeps the fingertip constraints; tip solve kept"
+            return result._replace(
+                n_evals=n_evals, time_ms=_ms(start), message=result.message or message, separated_pairs=n_pairs
+            )
+        return result._replace(
+            q=q, cost=_squared(q - q_d), residual_m=residual, n_evals=n_evals, time_ms=_ms(start), separated_pairs=n_pairs
+        )
+
+    def _solve_tips(
         self,
         q_d: NDArray[np.float64],
         constrained: Collection[str],
@@ -162,6 +213,20 @@ class ConstraintProjector:
             status, message, q = Status.HELD, f"{reason}; previous q_c held", safe
             residuals = self._residuals_at(problem, q)
         return ConstraintResult(q, status, _squared(q - q_d), _worst(residuals), problem.n_evals, _ms(start), message)
+
+    def keep_clear(
+        self, q: NDArray[np.float64], constrained: Collection[str], warm: NDArray[np.float64] | None = None
+    ) -> NDArray[np.float64]:
+        """The self-collision stage alone on ``q`` (for a stage after the projection, e.g. a cross-fade of q_c):
+        the closest configuration to ``q`` with every checked pair clear, the fingertips of ``constrained``
+        exempt from the thumb's but without a distance to hold. ``q`` itself (clipped) when the stage is off
+        or ``q`` is clear. ``warm``: where the solve starts (e.g. the previous command; default ``q``)."""
+        q = self.hand.clip(self._check_q(q, "q"))
+        if self.separation is None:
+            return q
+        start = None if warm is None else self.hand.clip(self._check_q(warm, "warm"))
+        separated = self.separation.separate(q, q, self._check_fingers(constrained), None, None, start)
+        return q if separated is None or not np.isfinite(separated[0]).all() else separated[0]
 
     def reachable_distances_m(self, *, samples: int = 4000, seed: int = 0) -> dict[str, tuple[float, float]]:
         """Per constrainable finger, the (smallest, largest) fingertip-to-thumb-tip distance [m] over ``samples``

@@ -43,6 +43,13 @@ class ConstraintConfig:
             the constraints, gets max(max_evals, 200) more).
         tolerance_m: a constraint counts as satisfied when the distance is within this of d [m].
         time_budget_ms: per-projection time cap [ms] or None.
+        self_collision_margin_m: None (the default: the paper's projection), or the clearance [m] the
+            hand's collision proxies of different fingers, or of a finger and the palm, keep in q_c (see
+            :mod:`respilot.constraints.separation`; the fingertips of an active constraint are exempt, the
+            thumb's and an unconstrained finger's fingertips may touch).
+            The stage solves only in frames where a pair is closer than this. 0.001 is the suggested
+            value: the proxies (the URDF's link boxes and tip spheres) already enclose the links, so 1 mm
+            only keeps solver tolerances and the 1 mm penetration that counts as a collision away.
     """
 
     distance_m: float = 0.01
@@ -51,6 +58,7 @@ class ConstraintConfig:
     max_evals: int = 100
     tolerance_m: float = 1e-5
     time_budget_ms: float | None = None
+    self_collision_margin_m: float | None = None
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.distance_m) and self.distance_m > 0):
@@ -65,6 +73,9 @@ class ConstraintConfig:
             raise ConfigError(f"constraint tolerance_m must be positive, got {self.tolerance_m}")
         if self.time_budget_ms is not None and not self.time_budget_ms > 0:
             raise ConfigError(f"constraint time_budget_ms must be positive or None, got {self.time_budget_ms}")
+        margin = self.self_collision_margin_m
+        if margin is not None and not (np.isfinite(margin) and 0.0 <= margin <= 0.02):
+            raise ConfigError(f"constraint self_collision_margin_m must be in [0, 0.02] m or None, got {margin}")
 
 
 class ConstraintResult(NamedTuple):
@@ -78,6 +89,7 @@ class ConstraintResult(NamedTuple):
         n_evals: constraint (kinematics) evaluations used.
         time_ms: wall time of the call [ms].
         message: detail for a status other than CONVERGED ("" otherwise).
+        separated_pairs: proxy pairs the self-collision stage constrained (0: it did not solve, or is off).
     """
 
     q: NDArray[np.float64]
@@ -87,3 +99,4 @@ class ConstraintResult(NamedTuple):
     n_evals: int
     time_ms: float
     message: str = ""
+    separated_pairs: int = 0

@@ -4,7 +4,7 @@ pinches, smoothness and self-collision (``respilot evaluate fidelity``).
 Data path: human frames (100 Hz; glove angles and keypoints) -> the method's pipeline (Algorithm 2,
 nothing toggled: the baselines and Res-GP as they are; a method with its own pinch-intent stage shows
 up through each result's R_c) -> q_c per frame -> the robot's tip keypoints and collision proxies ->
-:mod:`~respilot.evaluation.fidelity_metrics` and :mod:`~respilot.evaluation.self_collision`.
+:mod:`~respilot.evaluation.fidelity_metrics` and :mod:`~respilot.hands.collision`.
 Sequences are the synthetic operators' workspace sweeps (which pinch each finger near and far from the
 palm) and, optionally, real recordings.
 """
@@ -21,6 +21,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from respilot.calibration.model import Calibration
+from respilot.constraints import ConstraintConfig
 from respilot.errors import InvalidInputError, MissingInputError
 from respilot.evaluation.fidelity_metrics import (
     APART_M,
@@ -33,14 +34,18 @@ from respilot.evaluation.fidelity_metrics import (
     smoothness_metrics,
 )
 from respilot.evaluation.operators import OperatorProfile
-from respilot.evaluation.self_collision import SelfCollisionModel
-from respilot.factory import CALIBRATED, build_pipeline
+from respilot.factory import CALIBRATED, build_pipeline, intent_for, retargeting_method
 from respilot.frames import HandFrame
+from respilot.hands.collision import SelfCollisionModel
 from respilot.hands.robot import RobotHand
 from respilot.optim.report import Status
 from respilot.pipeline.core import Pipeline
 
 DEFAULT_METHODS: tuple[str, ...] = ("hkvm", "dexpilot", "resgp")
+SAFE_SUFFIX = "_safe"
+"""A method name with this suffix (``resgp_safe``) is that method with the projection's self-collision stage on."""
+SAFE_MARGIN_M = 0.001
+"""The clearance of the ``_safe`` variants [m] (the suggested value of ``ConstraintConfig.self_collision_margin_m``)."""
 MIN_FRAMES = 10
 
 
@@ -67,6 +72,10 @@ class Trace:
     held_frames: int = 0
     collision_depths_m: list[float] = field(default_factory=list)
     """The deepest interpenetration of each colliding frame [m]."""
+    projection_ms: list[float] = field(default_factory=list)
+    """Each frame's constraint-projection time (StageTimings.constraint_ms) [ms]."""
+    separated: list[bool] = field(default_factory=list)
+    """Each frame: whether the projection's self-collision stage solved (False when it is off)."""
 
 
 def operator_sequence(profile: OperatorProfile, hand: RobotHand, *, passes: int = 3, calibrate: bool = True) -> FidelitySequence:
@@ -125,10 +134,13 @@ def run_pipeline(pipeline: Pipeline, frames: Sequence[HandFrame], collision: Sel
     keypoints = np.stack([_keypoints(frame) for frame in frames])
     human = human_gaps_m(keypoints)
     q_rows, engaged_rows, tip_rows, collisions = [], [], [], []
-    held, depths_m = 0, []
+    held, depths_m, projection_ms, separated = 0, [], [], []
+    separation = pipeline.projector.separation
     for k, frame in enumerate(frames):
         result = pipeline.compute_desired_q(frame)
         held += result.status == Status.HELD
+        projection_ms.append(result.timings.constraint_ms)
+        separated.append(separation is not None and separation.last_solved)
         q_rows.append(result.q_c)
         engaged_rows.append([finger in result.constrained for finger in PINCH_FINGERS])
         tip_rows.append(hand.keypoint_positions(result.q_c)[tips])
@@ -148,6 +160,8 @@ def run_pipeline(pipeline: Pipeline, frames: Sequence[HandFrame], collision: Sel
         collisions,
         held,
         depths_m,
+        projection_ms,
+        separated,
     )
 
 
@@ -198,17 +212,27 @@ def evaluate_fidelity(
     collision = SelfCollisionModel(hand)
     per_sequence: list[dict[str, Any]] = []
     traces: list[dict[str, Trace]] = []
+    stage: dict[str, tuple[list[float], list[bool]]] = {method: ([], []) for method in methods}
     for index, sequence in enumerate(sequences):
         angles = np.stack([_angles(frame) for frame in sequence.frames])
         results: dict[str, Any] = {}
         kept: dict[str, Trace] = {}
         for method in methods:
-            if method in CALIBRATED and method != "joint" and sequence.calibration is None:
+            if (
+                retargeting_method(method.removesuffix(SAFE_SUFFIX)) in CALIBRATED
+                and method != "joint"
+                and sequence.calibration is None
+            ):
                 raise MissingInputError(f"method {method!r} needs a calibration for sequence {sequence.name!r} (--calibration)")
             start = time.perf_counter()
-            retargeter = build_method(method, hand, sequence.calibration, angles)  # type: ignore[arg-type]
-            pipeline = build_pipeline(retargeter)
+            base = method.removesuffix(SAFE_SUFFIX)
+            intent = intent_for(base, sequence.calibration)  # resgp_intent: Res-GP plus the pinch-intent stage
+            retargeter = build_method(retargeting_method(base), hand, sequence.calibration, angles)  # type: ignore[arg-type]
+            safe = ConstraintConfig(self_collision_margin_m=SAFE_MARGIN_M) if base != method else None
+            pipeline = build_pipeline(retargeter, constraint=safe, intent=intent)
             trace = run_pipeline(pipeline, sequence.frames, collision)
+            stage[method][0].extend(trace.projection_ms)
+            stage[method][1].extend(trace.separated)
             metrics = trace_metrics(trace)
             metrics["seconds"] = time.perf_counter() - start
             results[method] = metrics
@@ -221,8 +245,30 @@ def evaluate_fidelity(
         if kept:
             traces.append(kept)
     pooled = {method: pool([entry["results"][method] for entry in per_sequence]) for method in methods}
+    for method in methods:
+        pooled[method]["projection"] = projection_summary(*stage[method])
     thresholds = {"pinch_m": PINCH_M, "apart_m": APART_M}
     return {"results": pooled, "sequences": per_sequence, "thresholds": thresholds, "traces": traces}
+
+
+def projection_summary(times_ms: Sequence[float], separated: Sequence[bool]) -> dict[str, Any]:
+    """The projection stage's latency per frame (median, p99) over all frames and over the frames in which
+    the self-collision stage solved, and how many those were."""
+    times, active = np.asarray(times_ms, dtype=np.float64), np.asarray(separated, dtype=bool)
+
+    def stats(values: NDArray[np.float64]) -> dict[str, float | None]:
+        if not values.size:
+            return {"median_ms": None, "p99_ms": None}
+        return {"median_ms": float(np.median(values)), "p99_ms": float(np.percentile(values, 99))}
+
+    return {
+        "frames": int(times.size),
+        "separation_frames": int(active.sum()),
+        "separation_share": float(active.mean()) if active.size else None,
+        "all": stats(times),
+        "separating": stats(times[active]),
+        "clear": stats(times[~active]),
+    }
 
 
 def summary_line(metrics: dict[str, Any]) -> str:

@@ -1,4 +1,5 @@
-"""Self-collision of a robot hand configuration, for the fidelity evaluation (after the pipeline's q_c).
+"""Self-collision of a robot hand configuration: the collision proxies the fidelity evaluation scores and the
+projection keeps apart (after the pipeline's q_c).
 
 The proxies are the hand URDF's own collision geometry, checked by Pinocchio with its collision library
 (coal): for the Allegro hand a box per link (palm included) and a 12 mm sphere at each fingertip,
@@ -97,6 +98,16 @@ class SelfCollisionModel:
             geometry.addCollisionPair(pin.CollisionPair(a, b))
         self._geometry_data = pin.GeometryData(geometry)
         self._distal = distal
+
+    @property
+    def geometry(self) -> pin.GeometryModel:
+        """The proxies as a Pinocchio geometry model, with the checked pairs as its collision pairs (same order)."""
+        return self._geometry
+
+    @property
+    def distal(self) -> tuple[bool, ...]:
+        """Per proxy: whether it sits on a finger's last link (the distal link or its tip)."""
+        return tuple(self._distal)
 
     def distances_m(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
         """(n_pairs,) signed distances of the checked pairs at ``q`` (declared joint order) [m]; negative: overlap."""
