@@ -68,14 +68,14 @@ def retargeting_method(method: str) -> str:
 
 def intent_for(method: str, calibration: Calibration | str | Path | None, hand: RobotHand | None = None) -> PinchIntent | None:
     """The pinch-intent stage of a pipeline method (None for the plain methods): the calibration's thresholds
-    (:meth:`PinchIntent.from_calibration`), or the documented defaults without one."""
+    (:meth:`PinchIntent.from_samples`, with the calibration settings' human model), or the documented defaults without one."""
     if method not in INTENT_METHODS:
         return None
     if calibration is None:
         return PinchIntent.default()
     if not isinstance(calibration, Calibration):
         calibration = load_calibration(calibration, hand=hand)
-    return PinchIntent.from_calibration(calibration)
+    return PinchIntent.from_samples(calibration.samples, human_hand_of(calibration.settings))
 
 
 def method_names() -> tuple[str, ...]:

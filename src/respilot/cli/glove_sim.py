@@ -18,6 +18,7 @@ import argparse
 import socket
 import sys
 import time
+from abc import ABC, abstractmethod
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -89,22 +90,24 @@ def build_live_source(args: argparse.Namespace, session: Any) -> Any:
     raise ConfigError(f"unknown live source {source!r}; known: {', '.join(LIVE_SOURCES)}")
 
 
-class _Emitter:
+class _Emitter(ABC):
     """Sends samples in one format; ``broken`` sends one malformed message, ``cut`` ends abruptly."""
 
     where = ""
 
+    @abstractmethod
     def send(self, sample: Any) -> None:
-        raise NotImplementedError
+        """Send one glove sample."""
 
+    @abstractmethod
     def broken(self) -> None:
-        raise NotImplementedError
+        """Send one malformed message (a test of the receiver)."""
 
     def cut(self) -> None:
         self.close()
 
-    def close(self) -> None:
-        pass
+    def close(self) -> None:  # noqa: B027 (nothing to release unless the format holds a connection)
+        """Release the connection, if the format holds one."""
 
 
 class _LineEmitter(_Emitter):

@@ -16,7 +16,7 @@ Per finger (index, middle, ring) a small state machine:
   the constraint off until the hand opens past the open threshold (then ``free``) or the next press;
   pressed while not engaged -> ``pedal``, engaged until the next press whatever the hand does.
 
-Thresholds (per operator, :meth:`PinchIntent.from_calibration`): ``loosest`` is the largest tip gap the
+Thresholds (per operator, :meth:`PinchIntent.from_samples` on a calibration's samples): ``loosest`` is the largest tip gap the
 operator held in that finger's calibration pinch poses (what the operator calls touching), and ``width`` the
 operator's finger width, the median spacing of neighbouring MCP knuckles in the calibration keypoints.
 close = loosest + width / 2 (within half a finger's width of the loosest pinch), open = loosest + width (a
@@ -33,7 +33,7 @@ from __future__ import annotations
 import itertools
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -42,10 +42,6 @@ from respilot.errors import InvalidInputError, UnknownNameError
 from respilot.frames import HandFrame
 from respilot.hands.human import HumanHand
 from respilot.io.toggle_events import DEFAULT_FINGERS, ToggleEvent
-
-if TYPE_CHECKING:
-    from respilot.calibration.model import Calibration
-    from respilot.calibration.recording import CalibrationSample
 
 __all__ = ["DEFAULT_LOOSEST_M", "FingerThresholds", "PinchIntent", "finger_width_m", "tip_gaps_m"]
 
@@ -134,16 +130,11 @@ class PinchIntent:
         return cls({f: _band(DEFAULT_LOOSEST_M, width) for f in DEFAULT_FINGERS}, human, **options)  # type: ignore[arg-type]
 
     @classmethod
-    def from_calibration(cls, calibration: Calibration, **options: object) -> PinchIntent:
-        """Per-operator bands from a calibration's pinch poses, with its settings' human model (:meth:`from_samples`)."""
-        from respilot.factory import human_hand_of
-
-        return cls.from_samples(calibration.samples, human_hand_of(calibration.settings), **options)
-
-    @classmethod
-    def from_samples(cls, samples: Sequence[CalibrationSample], human: HumanHand | None = None, **options: object) -> PinchIntent:
+    def from_samples(cls, samples: Sequence[Any], human: HumanHand | None = None, **options: object) -> PinchIntent:
         """Per-operator bands from calibration samples (poses ``pinch_<finger>_*``): close = the loosest measured
         pinch + half a finger width, open = loosest + a finger width (glove-only samples: ``human``'s keypoints).
+        A sample is anything with ``pose_id``, ``glove_angles_rad`` and ``keypoints_palm_m`` (a calibration's
+        samples; :func:`respilot.factory.intent_for` builds the intent of a calibration).
 
         Raises:
             InvalidInputError: no samples.

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import importlib.util
 import xml.etree.ElementTree as ET
+from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from typing import Any, Literal
 
@@ -52,7 +53,7 @@ class Shape:
     is_tip: bool
 
 
-class HandGeometry:
+class HandGeometry(ABC):
     """The shapes of a robot hand and their palm-frame poses for a configuration (see the subclasses)."""
 
     source: str = ""
@@ -69,13 +70,13 @@ class HandGeometry:
             raise InvalidInputError(f"q is not finite: {q.round(4).tolist()}")
         return q
 
+    @abstractmethod
     def poses(self, q_rad: object) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Where each shape is at ``q_rad`` ((n,) [rad], the hand's joint order), in the palm frame.
 
         Returns:
             (S, 3) positions [m] and (S, 4) orientations as unit quaternions (w, x, y, z), in :attr:`shapes` order.
         """
-        raise NotImplementedError
 
 
 def _finger_of_joint(hand: RobotHand) -> dict[str, str]:
