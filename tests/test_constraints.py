@@ -104,6 +104,8 @@ def test_constraint_is_met_near_reachable_pinches(
     assert_valid(allegro, result, q_d)
     assert result.residual_m <= 1e-5
     assert abs(tip_distances(allegro, result.q, [finger])[0] - 0.01) <= 1e-5
+    if result.status is Status.CONVERGED:  # held from above: never pressed closer than d
+        assert 0.01 <= tip_distances(allegro, result.q, [finger])[0] <= 0.01 + 2 * ConstraintConfig().feasible_m
     # The other fingers do not enter the constraint: they stay at q_d exactly.
     for other in set(FINGERS) - {finger}:
         np.testing.assert_array_equal(result.q[allegro.fingers[other]], q_d[allegro.fingers[other]])

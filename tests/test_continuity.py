@@ -1,4 +1,5 @@
-"""Continuity and tracking-loss recovery of the vector-matching retargeters (opt-in settings of HKVM).
+"""Continuity and tracking-loss recovery of the vector-matching retargeters (on by default in HKVM, off in
+preset hkvm_plain and in DexPilot).
 
 Real kinematics and solvers throughout: the Allegro hand, the default human model at the shipped
 calibration poses, projected Newton.
@@ -43,7 +44,7 @@ def _at(frame: HandFrame, t_s: float) -> HandFrame:
 
 def _wrong_basin(hand: RobotHand, frame: HandFrame) -> tuple[np.ndarray, np.ndarray, float, float]:
     """The optimum, the mirrored-abduction local optimum and their eq.-1 costs."""
-    plain = HKVMRetargeter(hand, load_config("hkvm", expect=HKVMConfig))
+    plain = HKVMRetargeter(hand, load_config("hkvm_plain", expect=HKVMConfig))
     best = plain.retarget(frame)
     mirrored = best.q.copy()
     mirrored[INDEX_ABDUCTION] = -mirrored[INDEX_ABDUCTION]
@@ -55,7 +56,7 @@ def test_plain_warm_start_stays_in_the_wrong_basin(hand: RobotHand, spread_frame
     best_q, trapped_q, best_cost, trapped_cost = _wrong_basin(hand, spread_frame)
     assert np.abs(trapped_q - best_q).max() > 0.9  # the abduction at the other limit
     assert trapped_cost > 1.1 * best_cost
-    plain = HKVMRetargeter(hand, load_config("hkvm", expect=HKVMConfig))
+    plain = HKVMRetargeter(hand, load_config("hkvm_plain", expect=HKVMConfig))
     plain.retarget(spread_frame)
     plain.restart_at(trapped_q)
     for k in range(30):
@@ -122,8 +123,8 @@ def test_temporal_term_bounds_the_step_when_a_basin_vanishes(hand: RobotHand, sp
     start = best_q.copy()
     start[INDEX_ABDUCTION] = -start[INDEX_ABDUCTION]
     start[INDEX_ABDUCTION + 1] += 0.3  # off the mirrored minimum, on the slope toward the optimum
-    plain = HKVMRetargeter(hand, load_config("hkvm", expect=HKVMConfig))
-    smooth_config = msgspec.structs.replace(load_config("hkvm", expect=HKVMConfig), continuity=Continuity())
+    plain = HKVMRetargeter(hand, load_config("hkvm_plain", expect=HKVMConfig))
+    smooth_config = msgspec.structs.replace(load_config("hkvm_plain", expect=HKVMConfig), continuity=Continuity())
     smooth = HKVMRetargeter(hand, smooth_config)
     plain_step = np.abs(plain.solve_from(spread_frame, start).q - start).max()
     q, steps = start, []
@@ -135,10 +136,15 @@ def test_temporal_term_bounds_the_step_when_a_basin_vanishes(hand: RobotHand, sp
     assert max(steps) < plain_step
 
 
-def test_defaults_are_off_and_the_temporal_cost_is_reported_without_the_term(hand: RobotHand, spread_frame: HandFrame) -> None:
+def test_defaults_are_on_for_hkvm_only_and_the_temporal_cost_is_reported_without_the_term(
+    hand: RobotHand, spread_frame: HandFrame
+) -> None:
     config = load_config("hkvm", expect=HKVMConfig)
-    assert config.continuity is None and config.recovery is None
-    smooth = HKVMRetargeter(hand, msgspec.structs.replace(config, continuity=Continuity()))
+    assert config.continuity == Continuity() and config.recovery == Recovery()
+    assert config == msgspec.structs.replace(HKVMConfig(), hand=config.hand)  # the preset spells out the defaults
+    for plain in ("hkvm_plain", "hkvm_paper", "dexpilot"):
+        assert load_config(plain).continuity is None and load_config(plain).recovery is None
+    smooth = HKVMRetargeter(hand, msgspec.structs.replace(config, recovery=None))
     result = smooth.retarget(spread_frame)
     result = smooth.retarget(_at(spread_frame, 0.01))
     smooth.objective.set_temporal(0.0)
@@ -185,8 +191,8 @@ def test_continuity_evaluation_on_a_short_sweep(hand: RobotHand) -> None:
 
     sweep = operator_sequence(paper_operators(seed=0)[0], hand, passes=1, calibrate=False)
     short = FidelitySequence(sweep.name, sweep.frames[:200])
-    results = evaluate_continuity([short], hand, ("hkvm", "hkvm_smooth"))
-    plain, smooth = results["hkvm"], results["hkvm_smooth"]
+    results = evaluate_continuity([short], hand, ("hkvm_plain", "hkvm"))
+    plain, smooth = results["hkvm_plain"], results["hkvm"]
     assert plain["frames"] == smooth["frames"] == 200
     assert plain["flips"] >= 1  # the sweep's first frames flip an abduction (t = 0.12 s)
     assert smooth["flips"] == 0 and smooth["largest_step_rad"] < 0.5

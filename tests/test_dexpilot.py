@@ -113,7 +113,7 @@ def test_without_projection_and_wrist_weights_the_cost_is_half_of_hkvm(
     dexpilot = DexPilotRetargeter(
         allegro, DexPilotConfig(projection=False, wrist_weight=1.0, gamma=gamma / 2, time_budget_ms=None)
     )
-    hkvm = HKVMRetargeter(allegro, HKVMConfig(gamma=gamma, time_budget_ms=None))
+    hkvm = HKVMRetargeter(allegro, HKVMConfig(gamma=gamma, time_budget_ms=None, continuity=None, recovery=None))
     for _ in range(3):
         human = rng.normal(scale=0.05, size=(10, 3))
         human[0] *= 0.01 / np.linalg.norm(human[0])  # a pinch distance: ignored with projection off

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import time
 from pathlib import Path
+from typing import Any
 
 import msgspec
 import numpy as np
@@ -36,7 +37,13 @@ from tests.numerics import finite_differences
 
 from .test_robot_hand import pincer  # noqa: F401  (fixture)
 
-NO_BUDGET = HKVMConfig(time_budget_ms=None)  # no test may depend on how fast this machine is
+
+def plain_hkvm(**settings: Any) -> HKVMConfig:
+    """HKVM settings solving eq. 1 as written (no temporal term, no fresh solves): what these tests check."""
+    return HKVMConfig(continuity=None, recovery=None, **settings)
+
+
+NO_BUDGET = plain_hkvm(time_budget_ms=None)  # no test may depend on how fast this machine is
 BENT = np.deg2rad(np.r_[20, 10, 30, 20, np.tile([5, 60, 60, 40], 4)])
 
 
@@ -97,7 +104,7 @@ def test_hkvm_is_the_shared_objective_with_weights_two_and_equation_one(allegro:
         q = middle_range(allegro, rng)
         assert objective.value(q) == pytest.approx(equation_one(allegro, q, human, 1.6, 0.0025), rel=1e-12)
     # Other settings reach the objective.
-    other = HKVMRetargeter(allegro, HKVMConfig(beta=1.2, gamma=0.01, time_budget_ms=None))
+    other = HKVMRetargeter(allegro, plain_hkvm(beta=1.2, gamma=0.01, time_budget_ms=None))
     other.solve(human, report.x)
     q = middle_range(allegro, rng)
     assert other.objective.value(q) == pytest.approx(equation_one(allegro, q, human, 1.2, 0.01), rel=1e-12)
@@ -118,7 +125,7 @@ def test_the_objective_rejects_targets_and_weights_of_the_wrong_shape(allegro: R
 # --------------------------------------------------------------------------------------------- solving
 @pytest.mark.parametrize("solver", ["newton", "slsqp"])
 def test_recovers_a_robot_pose_from_its_own_vectors(allegro: RobotHand, rng: np.random.Generator, solver: str) -> None:
-    config = HKVMConfig(gamma=0.0, solver=solver, time_budget_ms=None, slsqp=SlsqpOptions(ftol_rel=1e-12))
+    config = plain_hkvm(gamma=0.0, solver=solver, time_budget_ms=None, slsqp=SlsqpOptions(ftol_rel=1e-12))
     retargeter = HKVMRetargeter(allegro, config)
     vectors = retargeter.vectors
     tips = [allegro.fingertips[f] for f in ("thumb", "index", "middle", "ring")]
@@ -238,7 +245,7 @@ def test_outputs_are_finite_within_limits_and_costed_at_the_output(
 ) -> None:
     low, high = HUMAN_RANGE_RAD[:, 0], HUMAN_RANGE_RAD[:, 1]
     angles = low + np.array(fractions) * (high - low)  # up to 20 % outside the human range
-    retargeter = HKVMRetargeter(allegro, HKVMConfig(solver=solver, time_budget_ms=None))
+    retargeter = HKVMRetargeter(allegro, plain_hkvm(solver=solver, time_budget_ms=None))
     for k in range(3):
         result = retargeter.retarget(HandFrame(float(k), angles * (1 - 0.1 * k)))
         assert np.isfinite(result.q).all()
@@ -459,7 +466,7 @@ def _without_human(hand: RobotHand) -> RobotHand:
 
 
 def test_hkvm_runs_on_any_hand(pincer: RobotHand) -> None:  # noqa: F811
-    config = HKVMConfig(
+    config = plain_hkvm(
         vectors=(("index_tip", "thumb_tip"), ("wrist", "thumb_tip"), ("wrist", "index_tip")), gamma=0.0, time_budget_ms=None
     )
     retargeter = HKVMRetargeter(pincer, config)

@@ -3,8 +3,9 @@ constraint projection on a simulated clock), opened in headless Chromium over th
 
 Checks: the browser connects and gets the scene (the robot is drawn where the camera says it is); a new
 command q changes the robot's pixels and not the operator's; R_c shows as orange fingertips and in the panel
-with the stage timings; the calibration mode shows the instruction and delivers Redo / Skip presses. The
-screenshots are kept in ``build/test-artifacts/live_view_*.png``. Skipped without Chromium or viser.
+with the stage timings; with pinch intent, a pinch engages the index (orange, "engaged by intent" in the panel)
+and a press holds it open (teal tips); the calibration mode shows the instruction and delivers Redo / Skip
+presses. The screenshots are kept in ``build/test-artifacts/live_view_*.png``. Skipped without Chromium or viser.
 """
 
 from __future__ import annotations
@@ -23,9 +24,11 @@ from respilot.frames import HandFrame
 from respilot.hands.human import HumanHand
 from respilot.hands.human_poses import RELAXED, pinch_pose
 from respilot.hands.robot import RobotHand
+from respilot.io.toggles import ScriptedToggles
 from respilot.optim.report import Status
 from respilot.pipeline import Controller, ControllerConfig, FanOutSink, InMemorySink, LoopRunner, RecordedFrames
 from respilot.pipeline.controller import Command
+from respilot.pipeline.intent import PinchIntent
 from respilot.transport.session import free_tcp_port
 from tests.cdp_browser import Browser, chromium_path
 
@@ -35,6 +38,7 @@ from respilot.view import LiveView, MujocoHandGeometry, UrdfHandGeometry, hand_g
 ARTIFACTS = Path(__file__).resolve().parents[1] / "build" / "test-artifacts"
 WAIT_S = 60.0  # a liveness bound (software WebGL on a loaded machine), not a speed figure
 ORANGE = np.array([255, 120, 0])
+TEAL = np.array([0, 170, 190])
 
 
 @pytest.fixture(scope="module")
@@ -76,19 +80,41 @@ def _frames(angles_rad: np.ndarray, n: int = 20) -> list[HandFrame]:
     return [HandFrame(0.01 * i, angles_rad, keypoints) for i in range(n)]
 
 
-def _run_loop(hand: RobotHand, view: LiveView, frames: list[HandFrame], constrained: tuple[str, ...] = ()) -> InMemorySink:
+def _pinch_frames(gaps_mm: list[float]) -> list[HandFrame]:
+    """Keypoint frames at 100 Hz of an open model hand whose thumb tip is ``gaps_mm`` beyond the index tip (a tip
+    pinch; the middle and ring tips far away)."""
+    frames = []
+    for k, gap in enumerate(gaps_mm):
+        points = HumanHand().keypoints(np.zeros(20)).copy()
+        axis = points[8] - points[6]
+        points[4] = points[8] + 1e-3 * gap * axis / np.linalg.norm(axis)
+        points[12] += (0.0, 0.0, 0.2)
+        points[16] += (0.0, 0.0, 0.2)
+        frames.append(HandFrame(0.01 * k, None, points))
+    return frames
+
+
+def _run_loop(
+    hand: RobotHand,
+    view: LiveView,
+    frames: list[HandFrame],
+    constrained: tuple[str, ...] = (),
+    intent: PinchIntent | None = None,
+    presses: tuple[float, ...] = (),
+) -> InMemorySink:
     """The control loop with the view as its callbacks and one of its sinks, on a simulated clock."""
-    pipeline = build_pipeline(build_retargeter("hkvm", hand), constrained=constrained)
+    pipeline = build_pipeline(build_retargeter("hkvm", hand), constrained=constrained, intent=intent)
     commands = InMemorySink()
     runner = LoopRunner(
         Controller(hand, ControllerConfig(filter_alpha=0.5)),
         pipeline,
         RecordedFrames(frames),
         FanOutSink(commands, view),
+        toggles=[ScriptedToggles([(t, "index") for t in presses])],
         on_frame=view.on_frame,
         on_result=view.on_result,
     )
-    stats = runner.run(duration_s=0.25, realtime=False)
+    stats = runner.run(duration_s=max(0.25, 0.01 * len(frames) + 0.05), realtime=False)
     assert stats.error_count == 0, stats.errors
     return commands
 
@@ -214,6 +240,37 @@ def test_calibration_mode_shows_the_target_and_delivers_button_presses(hand: Rob
     browser.screenshot(ARTIFACTS / "live_view_calibration.png")
     view.show_live()
     _wait(lambda: "pose 2 of 5" not in browser.text(), "the calibration panel to close")
+
+
+def _teal(image: np.ndarray, box: tuple[slice, slice]) -> int:
+    return int((np.abs(image[box].astype(int) - TEAL).max(axis=-1) < 60).sum())
+
+
+PINCH_MM = [*np.linspace(60.0, 5.0, 23), *[5.0] * 20]  # closing to a held 5 mm pinch: engaged at about 29 mm
+
+
+def test_the_page_shows_the_pinch_intent(hand: RobotHand, view: LiveView, browser: Browser) -> None:
+    commands = _run_loop(hand, view, _pinch_frames(PINCH_MM), intent=PinchIntent.default())
+    client = _client(view)
+    size = (browser.height, browser.width)
+    robot_box = _box(client, view.scene.robot_world_points_m(commands.commands[-1].q), 40, size)
+
+    def engaged() -> np.ndarray | None:
+        image = browser.screenshot(ARTIFACTS / "live_view_intent.png")
+        text = browser.text()
+        return image if "engaged by intent" in text and "index: intent 5 mm" in text and _orange(image, robot_box) > 30 else None
+
+    image = _wait(engaged, "the pinch intent to show")
+    assert "Pinch intent" in browser.text() and _teal(image, robot_box) == 0
+    # a press while the pinch is held: the index is held open, its tips teal, nothing orange
+    commands = _run_loop(hand, view, _pinch_frames(PINCH_MM), intent=PinchIntent.default(), presses=(0.33,))
+
+    def held() -> np.ndarray | None:
+        image = browser.screenshot(ARTIFACTS / "live_view_intent_held.png")
+        return image if "held open by the pedal" in browser.text() and _teal(image, robot_box) > 30 else None
+
+    assert _orange(_wait(held, "the held-open finger to show"), robot_box) == 0
+    assert view.errors == []
 
 
 def test_mujoco_and_urdf_geometry_agree(hand: RobotHand) -> None:

@@ -3,7 +3,9 @@ smooth engagement of q_c, and the resgp_intent method end to end."""
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Sequence
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -130,6 +132,80 @@ def test_explicit_toggles_win_and_hold_the_constraint_open() -> None:
     assert reason == "index: pedal 60 mm"
 
 
+def _two_fingers(index_gap_m: float, middle_gap_m: float) -> np.ndarray:
+    """A model hand whose thumb tip is ``index_gap_m`` from the index tip and ``middle_gap_m`` from the middle tip,
+    both tip pinches (the thumb beyond the tips, on the far side from the PIPs); the ring far away."""
+    points = HumanHand().keypoints(np.zeros(20)).copy()
+    thumb = points[8] + np.array([0.0, 0.0, 0.3])  # far above the tips; then the tips are moved to the wanted gaps
+    points[4] = thumb
+    for tip, pip, gap in ((8, 6, index_gap_m), (12, 10, middle_gap_m)):
+        toward = (points[tip] - thumb) / np.linalg.norm(points[tip] - thumb)
+        shift = thumb + gap * toward - points[tip]
+        points[tip] += shift
+        points[pip] += shift + 0.05 * toward  # the PIP behind the tip, seen from the thumb
+    points[16] += (0.0, 0.0, -0.2)
+    return points
+
+
+def test_intent_engages_one_finger_at_a_time_and_follows_a_change_of_finger() -> None:
+    intent = PinchIntent({"index": BAND, "middle": BAND})
+    gaps = [(0.06, 0.06)] * 3 + [(0.02, 0.025)] * 5 + [(0.035, 0.012)] * 5 + [(0.012, 0.012)] * 3 + [(0.06, 0.06)] * 3
+    active = []
+    for k, (index, middle) in enumerate(gaps):
+        engaged, _ = intent.update(HandFrame(0.01 * k, None, _two_fingers(index, middle)))
+        active.append(tuple(sorted(engaged)))
+    assert active[3:8] == [("index",)] * 5  # both below the close threshold: the nearer one alone
+    # the index opens into its band (35 mm: above close, below open) as the middle closes: the middle takes over
+    assert active[8:13] == [("middle",)] * 5
+    assert active[13:16] == [("middle",)] * 3  # the engaged finger still pinches: no switch back and forth
+    assert active[16:] == [()] * 3
+    assert PinchIntent({"index": BAND, "middle": BAND}, max_intent=2).update(HandFrame(0.0, None, _two_fingers(0.02, 0.02)))
+    both = PinchIntent({"index": BAND, "middle": BAND}, max_intent=2)
+    for k in range(3):
+        engaged, _ = both.update(HandFrame(0.01 * k, None, _two_fingers(0.02, 0.025)))
+    assert engaged == {"index", "middle"}
+    with pytest.raises(InvalidInputError, match="max_intent"):
+        PinchIntent({"index": BAND}, max_intent=0)
+
+
+def test_a_fade_that_would_bring_links_together_is_moved_apart() -> None:
+    intent = PinchIntent({"index": BAND}, blend_frames=4)
+    lower, upper, q_d = np.full(2, -1.0), np.full(2, 1.0), np.zeros(2)
+    intent.blend(q_d, q_d.copy(), lower, upper)  # unconstrained: q_c = q_d
+    for k in range(3):
+        intent.update(HandFrame(0.01 * k, None, _keypoints(0.01)))  # engages: a change of R_c starts a fade
+    target = np.array([0.8, 0.0])
+    assert intent.blend(q_d, target, lower, upper)[0] == pytest.approx(0.2)  # w = 1/4 of the way
+
+    def clear(q: np.ndarray) -> np.ndarray:  # a 'link' in the way: q[1] >= 0.1 while 0.3 < q[0] < 0.7
+        return np.array([q[0], max(q[1], 0.1)]) if 0.3 < q[0] < 0.7 else q
+
+    path = [intent.blend(q_d, target, lower, upper, clear) for _ in range(3)]
+    np.testing.assert_allclose(path[0], [0.4, 0.1])  # a third of the rest of the way, moved apart
+    np.testing.assert_allclose(path[1], [0.6, 0.1])  # half the rest from there (0.05 up: still in the way, moved) ...
+    np.testing.assert_allclose(path[2], target)  # ... and the fade ends at q_c on time
+    assert max(np.abs(np.diff(np.stack(path), axis=0)).max(axis=1)) <= 0.2 + 1e-12  # no step beyond the fade's own
+
+
+def test_the_end_of_a_detour_fades_out_and_waits_beside_the_obstacle() -> None:
+    intent = PinchIntent({"index": BAND}, blend_frames=4)
+    lower, upper, q_d = np.full(2, -1.0), np.full(2, 1.0), np.zeros(2)
+    held = np.array([0.4, 0.0])  # the projection held a finger aside (a detour) ...
+    np.testing.assert_array_equal(intent.blend(q_d, held, lower, upper, detour=True), held)
+    np.testing.assert_allclose(intent.blend(q_d, q_d, lower, upper), [0.3, 0.0])  # ... and let go: a quarter back
+
+    def clear(q: np.ndarray) -> np.ndarray:  # the straight way back is blocked below 0.25 for three more frames
+        blocked[0] -= 1
+        return np.array([max(q[0], 0.25), 0.0]) if blocked[0] >= 0 else q
+
+    blocked = [3]
+    path = [intent.blend(q_d, q_d, lower, upper, clear) for _ in range(7)]
+    x = [float(q[0]) for q in path]
+    assert x[:3] == pytest.approx([0.25, 0.25, 0.25])  # waits beside the obstacle without counting down ...
+    assert x[3] == pytest.approx(0.25 * 2 / 3) and x[4] == pytest.approx(0.25 / 3) and x[5] == 0.0  # ... then fades on
+    assert max(abs(b - a) for a, b in itertools.pairwise([0.3, *x])) < 0.1  # no step
+
+
 def _window(hand: RobotHand) -> tuple[list[HandFrame], int]:
     """2 s of a synthetic operator's sweep around its first index pinch."""
     profile = paper_operators()[0]
@@ -202,3 +278,25 @@ def test_the_fidelity_command_accepts_resgp_intent() -> None:
     register_fidelity(parser.add_subparsers())
     args = parser.parse_args(["fidelity", "--methods", "hkvm", "resgp", "resgp_intent", "--out", "unused"])
     assert args.methods == ["hkvm", "resgp", "resgp_intent"]
+
+
+def test_teleop_from_a_recording_tells_the_intent(
+    tmp_path: Path, allegro: RobotHand, calibration: Calibration, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from respilot.calibration.file import save_calibration
+    from respilot.cli import main
+
+    frames, _ = _window(allegro)
+    session, calibration_file = tmp_path / "pinch.npz", tmp_path / "op.json"
+    np.savez(
+        session,
+        t=np.array([f.timestamp_s for f in frames]),
+        glove_angles=np.stack([f.glove_angles_rad for f in frames]),
+        keypoints=np.stack([f.keypoints_palm_m for f in frames]),
+    )
+    save_calibration(calibration, calibration_file)
+    argv = ["teleop", "--recording", str(session), "--out", str(tmp_path / "q.npz"), "--method", "resgp_intent"]
+    assert main([*argv, "--calibration", str(calibration_file)]) == 0
+    lines = [line for line in capsys.readouterr().err.splitlines() if "intent:" in line]  # status lines: stderr
+    assert lines and "intent: index engaged (intent" in lines[0], lines
+    assert any("intent: index released" in line for line in lines[1:]), lines  # the window's pinch opens again

@@ -3,6 +3,8 @@ the untouched open hand and the distance gradients (real Pinocchio, coal and NLo
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -193,3 +195,34 @@ def test_keep_clear_refuses_a_bad_configuration(hand: RobotHand, safe: Constrain
         safe.keep_clear(q, ())
     with pytest.raises(InvalidInputError, match="shape"):
         safe.keep_clear(np.zeros(3), ())
+
+
+def test_fingers_pinching_together_may_meet_at_the_tips_only() -> None:
+    from respilot.hands.collision import pinch_exempt
+
+    assert pinch_exempt(True, "thumb", "index", {"index"})  # the pinch itself
+    assert pinch_exempt(True, "index", "middle", {"index", "middle"})  # two fingers pinching the thumb together
+    assert not pinch_exempt(True, "index", "middle", {"index"})  # a pinching finger and a free neighbour
+    assert not pinch_exempt(True, "thumb", "middle", {"index"})
+    assert not pinch_exempt(False, "index", "middle", {"index", "middle"})  # their other links: never
+
+
+def test_a_collision_is_resolved_the_way_it_was_last_frame(hand: RobotHand) -> None:
+    """The proximal term: from a previous q_c the answer moves part of the way each frame, every answer clear, and
+    settles where the stage's own problem is stationary (a local optimum of ||q - q_d||^2 while clear), so a tie
+    between two ways out cannot become a step."""
+    projector = ConstraintProjector(hand, ConstraintConfig(self_collision_margin_m=0.001))
+    q_d = configuration(hand, index=[-0.47, 0.3, 0.0, 0.0], middle=[0.47, 0.3, 0.0, 0.0])
+    stateless = projector.solve(q_d, ()).q
+    projector.project(configuration(hand), ())  # the open hand first: the previous q_c
+    answers = []
+    for _ in range(12):
+        result = projector.project(q_d, ())
+        assert closest_pair(projector, result.q)[0] >= -2 * TOLERANCE_M  # clear every frame
+        answers.append(result.q)
+    steps = [float(np.abs(b - a).max()) for a, b in itertools.pairwise(answers)]
+    assert float(np.abs(answers[0] - configuration(hand)).max()) < float(np.abs(stateless - configuration(hand)).max())
+    assert steps[0] > 0.05 and steps[-1] < 1e-3  # it moves on, and settles
+    settled = answers[-1]
+    # where it settled is as good a way out as the stateless one (the same problem, another local optimum)
+    assert float((settled - q_d) @ (settled - q_d)) <= 1.5 * float((stateless - q_d) @ (stateless - q_d))

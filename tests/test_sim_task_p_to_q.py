@@ -27,7 +27,7 @@ from respilot.sim.tasks.screwdriver import (
 RATE_HZ = 300.0
 MEASURED_RESGP_SCORE = 1.0
 """What the scripted Res-GP run scores (see docs/simulation.md)."""
-MEASURED_RESGP_TIME_S = 14.24
+MEASURED_RESGP_TIME_S = 14.21
 """When its quadpod was first held upright and off the palm to the end [s]."""
 
 

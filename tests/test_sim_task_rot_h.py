@@ -16,7 +16,7 @@ from respilot.sim.tasks.rot_v import CUBE_HALF_SIZE_M, CUBE_REST_Z_M, PALM_FACE_
 
 RATE_HZ = 300.0
 MEASURED_RESGP_SCORE = 0.0
-"""What the scripted Res-GP run scores (the cube is lifted, turned 90 deg and put down on its side: see docs/simulation.md)."""
+"""What the scripted Res-GP run scores (the cube is lifted, tilted and put back nearly upright: see docs/simulation.md)."""
 
 
 def quat_axis(axis: tuple[float, float, float], angle_rad: np.ndarray) -> np.ndarray:
@@ -115,4 +115,7 @@ def test_scripted_resgp_run_scores_as_measured(resgp_run) -> None:  # type: igno
     poses = resgp_run.trace.object_pose["cube"]
     assert "lifted clear" in resgp_run.score.reason  # the pinch lifts the cube off the palm
     tilt_deg = np.rad2deg(cube_motion(resgp_run.trace.t, poses)["tilt_rad"][-1])
-    assert 80.0 < tilt_deg < 100.0  # half of the flip: the cube lands on a side face
+    # The pinch lifts and tilts the cube, which is put back upright: the half flip the script was practised for
+    # came from the plain HKVM base's ring abduction jumping to its mirrored optimum at the release (preset
+    # hkvm_plain); respilot's HKVM does not jump (docs/simulation.md, Rot H).
+    assert tilt_deg < 20.0

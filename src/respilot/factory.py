@@ -28,8 +28,9 @@ from respilot.calibration.model import Calibration
 from respilot.config.baselines import JointConfig
 from respilot.config.learned import GPConfig, NNConfig, ResGPConfig, ResidualMethodConfig, ResNNConfig
 from respilot.config.load import METHODS, AnyMethodConfig, load_config, method_of, validated
-from respilot.config.pipeline_methods import INTENT_METHODS
+from respilot.config.pipeline_methods import INTENT_METHODS, PIPELINE_METHODS
 from respilot.config.schema import MethodConfig
+from respilot.config.vector_matching import VectorMatchingConfig, without_continuity
 from respilot.constraints import ConstraintConfig, ConstraintProjector
 from respilot.errors import ConfigError, MissingInputError, UnknownNameError
 from respilot.hands.human import HumanHand
@@ -48,6 +49,7 @@ from respilot.retarget.vector_matching.vectors import MissingVectorKeypointError
 __all__ = [
     "build_pipeline",
     "build_retargeter",
+    "constraint_for",
     "human_hand_of",
     "intent_for",
     "method_names",
@@ -76,6 +78,14 @@ def intent_for(method: str, calibration: Calibration | str | Path | None, hand: 
     if not isinstance(calibration, Calibration):
         calibration = load_calibration(calibration, hand=hand)
     return PinchIntent.from_samples(calibration.samples, human_hand_of(calibration.settings))
+
+
+def constraint_for(method: str, distance_m: float = 0.01) -> ConstraintConfig:
+    """The constraint projection's settings of a method name: the paper's (``distance_m``) for the plain
+    methods, with the self-collision stage for the pipeline methods that have it (``resgp_intent``)."""
+    recipe = PIPELINE_METHODS.get(method)
+    margin_m = None if recipe is None else recipe.self_collision_margin_m
+    return ConstraintConfig(distance_m=distance_m, self_collision_margin_m=margin_m)
 
 
 def method_names() -> tuple[str, ...]:
@@ -188,8 +198,15 @@ def _build(
 def _same_labels(config: ResidualMethodConfig, calibration: Calibration) -> bool:
     """Whether ``config`` labels the calibration poses as the calibration did (same base settings, whichever
     hand the presets name, and the same labelling)."""
-    mine, theirs = msgspec.structs.replace(config.base, hand=None), msgspec.structs.replace(calibration.settings.base, hand=None)
+    mine, theirs = (_labelling(config.base), _labelling(calibration.settings.base))
     return bool(mine == theirs and config.labels == calibration.settings.labels)
+
+
+def _labelling(base: MethodConfig) -> MethodConfig:
+    """The part of base settings that decides the labels: not the hand the preset names, nor the run-time
+    continuity and recovery (the labels are eq. 1's basins)."""
+    base = msgspec.structs.replace(base, hand=None)
+    return without_continuity(base) if isinstance(base, VectorMatchingConfig) else base
 
 
 def _check_base(config: ResidualMethodConfig, calibration: Calibration) -> None:
@@ -211,12 +228,12 @@ def _residual(config: ResidualMethodConfig, hand: RobotHand, model: Any, anchors
 def _neural(config: NNConfig | ResNNConfig, hand: RobotHand, calibration: Calibration) -> Retargeter:
     """Train the NN baselines' networks on the calibration (torch; seeded, so the same networks every time)."""
     from respilot.calibration.dataset import build_datasets
-    from respilot.calibration.labels import base_labels
+    from respilot.calibration.labels import base_labels, labelling_base
     from respilot.residual.nn_training import train_residual
 
     base_q = calibration.base_q_rad
     if isinstance(config, ResNNConfig) and not _same_labels(config, calibration):
-        base_q = base_labels(calibration.samples, build_base(config.base, hand), config.labels).q_rad  # labels for this base
+        base_q = base_labels(calibration.samples, labelling_base(config.base, hand), config.labels).q_rad  # labels for this base
     datasets = build_datasets(calibration.samples, base_q, hand)
     residual = isinstance(config, ResNNConfig)
     jobs = {f: (d.inputs_rad, d.label_targets, d.base_targets if residual else None) for f, d in datasets.items()}
@@ -269,8 +286,10 @@ def _pipeline_from_recipe(
     constrained: tuple[str, ...],
 ) -> Pipeline:
     retargeter = build_retargeter(method, hand, preset=preset, calibration=calibration)
-    intent = intent_for(method, calibration, hand) if isinstance(method, str) else None
-    return build_pipeline(retargeter, distance_m=distance_m, constrained=constrained, intent=intent)
+    if not isinstance(method, str):
+        return build_pipeline(retargeter, distance_m=distance_m, constrained=constrained)
+    constraint, intent = constraint_for(method, distance_m), intent_for(method, calibration, hand)
+    return build_pipeline(retargeter, constrained=constrained, constraint=constraint, intent=intent)
 
 
 def pipeline_recipe(

@@ -80,8 +80,13 @@ def _bench_hkvm(context: BenchContext, config: HKVMConfig, frames: tuple[HandFra
 
 
 def bench_hkvm(context: BenchContext) -> dict[str, Any]:
-    """HKVM per frame, preset ``hkvm`` (projected Newton, exact Hessian)."""
+    """HKVM per frame, preset ``hkvm`` (projected Newton, exact Hessian, continuity and recovery)."""
     return _bench_hkvm(context, load_config("hkvm"), context.frames)
+
+
+def bench_hkvm_plain(context: BenchContext) -> dict[str, Any]:
+    """HKVM per frame, preset ``hkvm_plain`` (eq. 1 as written: no temporal term, no fresh solves)."""
+    return {**_bench_hkvm(context, load_config("hkvm_plain"), context.frames), "preset": "hkvm_plain"}
 
 
 def bench_hkvm_slsqp(context: BenchContext) -> dict[str, Any]:
@@ -172,6 +177,7 @@ def bench_gp_fit_operator(context: BenchContext) -> dict[str, Any]:
 
 RETARGETING_BENCHMARKS = {
     "hkvm": bench_hkvm,
+    "hkvm_plain": bench_hkvm_plain,
     "hkvm_slsqp": bench_hkvm_slsqp,
     "hkvm_paper": bench_hkvm_paper,
     "gp_inference_4f": bench_gp_inference_4f,

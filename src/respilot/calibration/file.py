@@ -178,10 +178,9 @@ def load_calibration(path: str | Path, *, hand: RobotHand | None = None) -> Cali
 def _recompute_schema1_labels(calibration: Calibration, hand: RobotHand | None) -> Calibration:
     import dataclasses
 
-    from respilot.calibration.labels import base_labels
-    from respilot.retarget.bases import build_base
+    from respilot.calibration.labels import base_labels, labelling_base
 
     robot = hand if hand is not None else RobotHand.load(calibration.hand_name)
     calibration.check_hand(robot)
-    labels = base_labels(calibration.samples, build_base(calibration.settings.base, robot), "cold")
+    labels = base_labels(calibration.samples, labelling_base(calibration.settings.base, robot), "cold")
     return dataclasses.replace(calibration, base_q_rad=labels.q_rad)

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from respilot.calibration.dataset import FingerDataset, build_datasets
-from respilot.calibration.labels import base_labels
+from respilot.calibration.labels import base_labels, labelling_base
 from respilot.calibration.model import Calibration
 from respilot.calibration.poses import PoseLibrary
 from respilot.calibration.recording import CalibrationSample
@@ -23,7 +23,6 @@ from respilot.config.learned import ResGPConfig
 from respilot.config.load import method_of, validated
 from respilot.hands.robot import RobotHand
 from respilot.residual.gp import GPResidual, fit_finger_gp
-from respilot.retarget.bases import build_base
 
 __all__ = [
     "CONFLICT_INPUT_RAD",
@@ -133,7 +132,7 @@ def calibrate(
     settings = validated(settings if settings is not None else ResGPConfig())
     say = progress or (lambda text: None)
     say(f"labelling {len(samples)} poses with the {method_of(settings.base)} base ({settings.labels})")
-    labels = base_labels(samples, build_base(settings.base, hand), settings.labels)
+    labels = base_labels(samples, labelling_base(settings.base, hand), settings.labels)
     datasets = build_datasets(samples, labels.q_rad, hand)
     warnings = coverage_warnings(samples, library) + conflicting_poses(datasets)
     residual, direct = {}, {}

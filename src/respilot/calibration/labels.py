@@ -13,17 +13,22 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
+import msgspec
 import numpy as np
 from numpy.typing import NDArray
 
 from respilot.calibration.recording import CalibrationSample
+from respilot.config.learned import BaseConfig
+from respilot.config.vector_matching import DexPilotConfig, HKVMConfig
 from respilot.frames import INDEX_MCP, MIDDLE_MCP, RING_MCP, HandFrame
 from respilot.glove import N_GLOVE_ANGLES
 from respilot.hands.human import HumanHand
 from respilot.hands.human_poses import FIST, OPEN, min_jerk_path
+from respilot.hands.robot import RobotHand
 from respilot.retarget.base import Retargeter, RetargetResult
+from respilot.retarget.bases import build_base
 
-__all__ = ["PATH_FRAMES", "BaseLabels", "base_labels", "operator_hand"]
+__all__ = ["PATH_FRAMES", "BaseLabels", "base_labels", "labelling_base", "operator_hand"]
 
 PATH_FRAMES = 50
 """Frames of each labelling path (0.5 s at 100 Hz; a warm start needs only that the steps are small)."""
@@ -69,6 +74,14 @@ def _reach(base: Retargeter, sample: CalibrationSample, start: NDArray[np.float6
     result = base.retarget(sample.frame(timestamp_s=(PATH_FRAMES - 1) / _PATH_RATE_HZ))
     base.reset()
     return result
+
+
+def labelling_base(config: BaseConfig, hand: RobotHand) -> Retargeter:
+    """The base that labels the poses: ``config``'s, with a vector-matching base's continuity and recovery off
+    (labels are the basins of eq. 1 as written; the run-time base keeps to them through the anchors)."""
+    if isinstance(config, (HKVMConfig, DexPilotConfig)):
+        config = msgspec.structs.replace(config, continuity=None, recovery=None)
+    return build_base(config, hand)
 
 
 def base_labels(samples: tuple[CalibrationSample, ...], base: Retargeter, mode: str = "reached") -> BaseLabels:

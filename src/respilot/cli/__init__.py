@@ -14,7 +14,7 @@
     respilot evaluate tasks [--out DIR] [--methods ...] [--tasks ...] [--video mp4|png|none]
     respilot evaluate filters [--out DIR] [--method hkvm|resgp]
     respilot evaluate fidelity [--out DIR] [--methods ...] [--recording REC --calibration FILE]
-    respilot evaluate continuity [--presets hkvm hkvm_smooth] [--operators N]
+    respilot evaluate continuity [--presets hkvm_plain hkvm] [--operators N]
     respilot export RUN.mcap [--out RUN.h5]
     respilot replay SESSION.npz [--robot NAME] [--connect ENDPOINT]    (then: teleop --source zenoh --duration S)
     respilot track (--camera N | --video FILE) [--mirrored] [--side auto|right|left] [--out REC.npz] [--no-publish]

@@ -178,19 +178,24 @@ def register(commands: argparse._SubParsersAction) -> None:  # type: ignore[type
     )
     add_hand_options(qualitative)
     qualitative.set_defaults(run=run_qualitative)
-    from respilot.evaluation.tasks import TASK_METHODS
+    from respilot.evaluation.tasks import OPT_IN_TASK_METHODS, TASK_METHODS
 
     task_names = ("rot_h", "rot_v", "p_to_q", "wrench", "card", "pivot")
     tasks = evaluations.add_parser(
         "tasks",
         help="the six end-to-end tasks in simulation (MuJoCo): every task script through each method, scored",
         description="Plays each task's scripted operator through Res-GP with and without its constraints and, "
-        "unchanged, through HKVM, DexPilot and Joint, in the simulated hand; writes tasks.md, tasks.json, tasks.png, "
+        "unchanged, through HKVM, DexPilot and Joint, in the simulated hand (--methods resgp_intent: Res-GP with pinch "
+        "intent in place of the script's pedal presses); writes tasks.md, tasks.json, tasks.png, "
         "a video (or PNG strip) per task and method, and the run records. Needs respilot[sim].",
     )
     tasks.add_argument("--out", type=Path, default=Path("build/tasks"), help="output folder (default build/tasks)")
     tasks.add_argument(
-        "--methods", nargs="+", choices=TASK_METHODS, default=list(TASK_METHODS), help="a subset (default: all five)"
+        "--methods",
+        nargs="+",
+        choices=(*TASK_METHODS, *OPT_IN_TASK_METHODS),
+        default=list(TASK_METHODS),
+        help="methods (default: the paper's five; also resgp_intent: Res-GP with pinch intent in place of the pedals)",
     )
     tasks.add_argument("--tasks", nargs="+", choices=task_names, help="a subset of the six tasks (default: all)")
     tasks.add_argument(

@@ -1,5 +1,5 @@
 """``respilot evaluate continuity``: flips, cost excess, recovery triggers and solve time of vector-matching
-presets (default ``hkvm`` and ``hkvm_smooth``) on the synthetic operators' sweeps."""
+presets (default ``hkvm_plain`` and ``hkvm``) on the synthetic operators' sweeps."""
 
 from __future__ import annotations
 
@@ -35,7 +35,7 @@ def register(commands: argparse._SubParsersAction) -> None:  # type: ignore[type
         "JSON: flips (a joint step above 0.5 rad), the largest step, CPU time per frame, the recovery's fresh solves and "
         "triggers, and the eq.-1 cost excess over the unregularised optimum.",
     )
-    parser.add_argument("--presets", nargs="+", default=["hkvm", "hkvm_smooth"], help="default: hkvm hkvm_smooth")
+    parser.add_argument("--presets", nargs="+", default=["hkvm_plain", "hkvm"], help="default: hkvm_plain hkvm")
     parser.add_argument("--operators", type=int, default=5, help="how many of the five synthetic operators (default 5)")
     parser.add_argument("--passes", type=int, default=3, help="sweep passes per operator (default 3)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the synthetic operators (default 0)")

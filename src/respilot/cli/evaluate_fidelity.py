@@ -83,9 +83,10 @@ def register_fidelity(evaluations: argparse._SubParsersAction) -> None:  # type:
         "--methods",
         nargs="+",
         choices=(*METHODS, *INTENT_METHODS, *(f"{method}_safe" for method in (*METHODS, *INTENT_METHODS))),
-        default=["hkvm", "dexpilot", "resgp"],
-        help="default: hkvm dexpilot resgp; METHOD_safe: that method with the projection's self-collision stage "
-        "(1 mm clearance between the links of different fingers and the palm)",
+        default=["hkvm", "dexpilot", "resgp", "resgp_intent"],
+        help="default: hkvm dexpilot resgp resgp_intent (Res-GP with pinch intent and self-collision avoidance); "
+        "METHOD_safe: that method with the projection's self-collision stage (1 mm clearance between the links of "
+        "different fingers and the palm)",
     )
     fidelity.add_argument(
         "--operators",

@@ -102,7 +102,15 @@ def controller_config(args: argparse.Namespace) -> Any:
 
 def run(args: argparse.Namespace) -> int:
     from respilot.calibration.file import load_calibration
-    from respilot.factory import build_pipeline, build_retargeter, human_hand_of, intent_for, pipeline_recipe, resolve_config
+    from respilot.factory import (
+        build_pipeline,
+        build_retargeter,
+        constraint_for,
+        human_hand_of,
+        intent_for,
+        pipeline_recipe,
+        resolve_config,
+    )
     from respilot.io.recording import check_side, check_timeline, load_recording
     from respilot.pipeline import Controller, LoopRunner, ProcessWorker, RecordedFrames, RecordingSink
 
@@ -158,8 +166,8 @@ def run(args: argparse.Namespace) -> int:
     else:
         retargeter = build_retargeter(method, hand, preset=args.preset, calibration=calibration)
         human, needs_angles = retargeter.human_hand, retargeter.needs_glove_angles
-        intent = intent_for(method, calibration, hand)
-        pipeline = build_pipeline(retargeter, distance_m=args.distance, constrained=args.constrain, intent=intent)
+        intent, constraint = intent_for(method, calibration, hand), constraint_for(method, args.distance)
+        pipeline = build_pipeline(retargeter, constrained=args.constrain, constraint=constraint, intent=intent)
     if live:
         from respilot.cli.teleop_live import run_live
 
@@ -207,13 +215,17 @@ def run(args: argparse.Namespace) -> int:
     view = open_view(args, hand)
     if view is not None and not args.realtime:
         print("warning: --view without --realtime: the run goes faster than real time; the page shows its end", file=sys.stderr)
+    from respilot.transport.status import StatusMonitor, print_status
+
+    # not a sink: it tells only the pinch intent's changes (printed, and recorded with --mcap)
+    intent_status = StatusMonitor(None, [print_status()] + ([recorder.write_status] if recorder is not None else []))
     runner = LoopRunner(
         Controller(hand, config),
         pipeline,  # type: ignore[arg-type]
         RecordedFrames(frames),
         with_view(sink, view),
         toggles=toggles,
-        on_result=chain(recorder, None if view is None else view.on_result),
+        on_result=chain(recorder, None if view is None else view.on_result, intent_status.on_result),
         on_frame=chain(None if recorder is None else recorder.write_frame, None if view is None else view.on_frame),
     )
     try:

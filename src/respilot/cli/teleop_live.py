@@ -1,7 +1,8 @@
 """``respilot teleop`` with a live source (``--source zenoh | manus-ros2 | manus-jsonl``): frames and toggles from
 the transport or a glove, on the wall clock for ``--duration`` seconds, into the responsive control loop (or the
-simulated hand with ``--sim``); commands out on the transport with ``--publish``; every status change of the source
-and the command told on the terminal, on ``respilot/<robot>/status`` and in the MCAP recording."""
+simulated hand with ``--sim``); commands out on the transport with ``--publish``; every status change of the source,
+the command and (with ``--method resgp_intent``) each finger's pinch intent told on the terminal, on
+``respilot/<robot>/status`` and in the MCAP recording."""
 
 from __future__ import annotations
 
@@ -65,7 +66,7 @@ def run_live(args: argparse.Namespace, hand: Any, method: str, pipeline: Any) ->
             frames,
             with_view(sink, view),
             toggles=toggles,
-            on_result=chain(recorder, None if view is None else view.on_result),
+            on_result=chain(recorder, None if view is None else view.on_result, monitor.on_result),  # + pinch intent
             on_frame=chain(None if recorder is None else recorder.write_frame, None if view is None else view.on_frame),
         )
         try:

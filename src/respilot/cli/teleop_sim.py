@@ -35,7 +35,7 @@ def run_sim(
     from respilot.pipeline import Pipeline
     from respilot.sim.physics import SimParameters
     from respilot.sim.record import save_sim_record
-    from respilot.sim.run import run_task
+    from respilot.sim.run import has_intent, run_task
     from respilot.sim.tasks import get_task
 
     task = get_task(args.sim)
@@ -67,22 +67,25 @@ def run_sim(
             monitor.listeners.append(recorder.write_status)
         observers.append(_Monitoring(monitor))
     script_duration = task.script().duration_s
+    # with pinch intent the scripted hand's own pinches engage the constraints: the script's pedal is not pressed
+    use_pedal = not args.no_script_pedal and not has_intent(method)
     if frames is None:
-        say(f"[teleop] {task.title}: the task's scripted operator through {method} ({script_duration:.1f} s)")
+        pedal = "" if use_pedal else (", pinch intent in place of its pedal" if has_intent(method) else ", no pedal")
+        say(f"[teleop] {task.title}: the task's scripted operator through {method} ({script_duration:.1f} s{pedal})")
     try:
         run = run_task(
             task,
             pipeline,
             method=method,
             hand=hand,
-            use_pedal=not args.no_script_pedal,
+            use_pedal=use_pedal,
             params=params,
             source=frames,
             toggles=toggles,
             duration_s=None if frames is None else (duration_s or 0.0) + 2.0 / args.rate,
             observers=observers,
             realtime=args.realtime,
-            on_result=chain(recorder, None if view is None else view.on_result),
+            on_result=chain(recorder, None if view is None else view.on_result, None if monitor is None else monitor.on_result),
             on_frame=chain(None if recorder is None else recorder.write_frame, None if view is None else view.on_frame),
         )
     finally:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import msgspec
+
 from respilot.config.schema import (
     ColdStart,
     Config,
@@ -15,7 +17,15 @@ from respilot.config.schema import (
     Solver,
 )
 
-__all__ = ["DEXPILOT_VECTORS", "Continuity", "DexPilotConfig", "HKVMConfig", "Recovery", "VectorMatchingConfig"]
+__all__ = [
+    "DEXPILOT_VECTORS",
+    "Continuity",
+    "DexPilotConfig",
+    "HKVMConfig",
+    "Recovery",
+    "VectorMatchingConfig",
+    "without_continuity",
+]
 
 DEXPILOT_VECTORS: tuple[tuple[str, str], ...] = (
     ("index_tip", "thumb_tip"),
@@ -108,7 +118,22 @@ class VectorMatchingConfig(MethodConfig, frozen=True, kw_only=True):
 
 
 class HKVMConfig(VectorMatchingConfig, tag="hkvm", frozen=True, kw_only=True):
-    """HKVM (paper eq. 1): ``sum_i ||r_i(q) - beta h_i||^2 + gamma ||q||^2`` (presets ``hkvm``, ``hkvm_paper``)."""
+    """HKVM (paper eq. 1): ``sum_i ||r_i(q) - beta h_i||^2 + gamma ||q||^2`` (presets ``hkvm``, ``hkvm_plain``,
+    ``hkvm_paper``).
+
+    Unlike the other vector-matching methods, continuity and tracking-loss recovery are on by default here
+    (respilot's HKVM does not flip between mirrored optima); ``continuity: null, recovery: null`` (preset
+    ``hkvm_plain``) solves eq. 1 as written from the previous output.
+    """
+
+    continuity: Continuity | None = Continuity()
+    recovery: Recovery | None = Recovery()
+
+
+def without_continuity(config: VectorMatchingConfig) -> VectorMatchingConfig:
+    """``config`` with continuity and recovery off: eq. 1 as written, whose basins a calibration's labels
+    describe (the labels, and whether two settings label alike, do not depend on these two run-time settings)."""
+    return msgspec.structs.replace(config, continuity=None, recovery=None)
 
 
 class DexPilotConfig(VectorMatchingConfig, tag="dexpilot", frozen=True, kw_only=True):

@@ -50,7 +50,7 @@ class Problem:
         n, m = self.index.size, len(fingers)
         self.lower = hand.lower_rad[self.index].copy()
         self.upper = hand.upper_rad[self.index].copy()
-        self.distance = config.distance_m
+        self.distance = config.held_distance_m  # d from above: solved distances are never below d
         self.x_d = np.zeros(n)
         self.values = np.zeros(m)
         self.gradients = np.zeros((m, n))
@@ -60,7 +60,7 @@ class Problem:
         self._jacobian_gather = (rows[:, None, None] * 3 + np.arange(3)[:, None]) * hand.n_joints + self.index
         self.n_evals = 0
         # Points within this of the constraints count as feasible when the best point is tracked.
-        self.feasible_m = 1e-3 * config.tolerance_m
+        self.feasible_m = config.feasible_m
         self.best_x = np.zeros(n)
         self.best_values = np.full(m, np.nan)
         self.best_cost = np.inf

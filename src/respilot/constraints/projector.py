@@ -56,6 +56,7 @@ class ConstraintProjector:
         self._problems: dict[frozenset[str], Problem] = {}
         self._q_previous: NDArray[np.float64] | None = None
         self._infeasible_key: frozenset[str] | None = None
+        self._held_above_m = self.config.held_distance_m - self.config.distance_m
         margin = self.config.self_collision_margin_m
         self.separation: Separation | None = (
             None
@@ -134,16 +135,34 @@ class ConstraintProjector:
         assert self.separation is not None
         budget = self.config.time_budget_ms
         deadline = None if budget is None else start + budget * 1e-3
-        separated = self.separation.separate(q_d, result.q, fingers, self.config.distance_m, deadline, warm)
+        separated = self.separation.separate(q_d, result.q, fingers, self.config.held_distance_m, deadline, warm)
         if separated is None:
             return result
         q, n_pairs = separated
         residual = _worst(self.residuals(q, fingers)) if fingers else 0.0
         n_evals = result.n_evals + self.separation.last_evals
-        if not np.isfinite(q).all() or (residual > self.config.tolerance_m >= result.residual_m):
-            message = "self-collision stage: no clear configuration keeps the fingertip constraints; tip solve kept"
+        if not np.isfinite(q).all():
+            message = "self-collision stage: no finite configuration; tip solve kept"
             return result._replace(
                 n_evals=n_evals, time_ms=_ms(start), message=result.message or message, separated_pairs=n_pairs
+            )
+        if residual > self.config.tolerance_m >= result.residual_m:
+            if self.separation.any_close(q, fingers):  # neither clear nor on the constraints: the tips as asked
+                message = "self-collision stage: no clear configuration keeps the fingertip constraints; tip solve kept"
+                return result._replace(
+                    n_evals=n_evals, time_ms=_ms(start), message=result.message or message, separated_pairs=n_pairs
+                )
+            # Clear only off the constraints: the links kept apart win over the fingertip distance.
+            message = f"self-collision stage: links kept apart, fingertip constraints off by up to {1e3 * residual:.1f} mm"
+            return result._replace(
+                q=q,
+                status=Status.INFEASIBLE,
+                cost=_squared(q - q_d),
+                residual_m=residual,
+                n_evals=n_evals,
+                time_ms=_ms(start),
+                message=message,
+                separated_pairs=n_pairs,
             )
         return result._replace(
             q=q, cost=_squared(q - q_d), residual_m=residual, n_evals=n_evals, time_ms=_ms(start), separated_pairs=n_pairs
@@ -262,7 +281,7 @@ class ConstraintProjector:
         self._q[:] = q
         problem.evaluate(q[problem.index])
         gradient[:, problem.index] = problem.gradients
-        return problem.values.copy(), gradient
+        return problem.values + self._held_above_m, gradient
 
     # ----------------------------------------------------------------------------------- helpers
     def _problem(self, fingers: tuple[str, ...]) -> Problem:
@@ -280,12 +299,12 @@ class ConstraintProjector:
         q[problem.index] = clipped
         if np.isnan(problem.best_values).any() or not np.array_equal(clipped, x):
             return q, self._residuals_at(problem, q)
-        return q, problem.best_values.copy()
+        return q, problem.best_values + self._held_above_m
 
     def _residuals_at(self, problem: Problem, q: NDArray[np.float64]) -> NDArray[np.float64]:
         self._q[:] = q
         problem.evaluate(q[problem.index])
-        return problem.values.copy()
+        return problem.values + self._held_above_m  # against d, not the distance the solvers aim at
 
     def _check_q(self, q: object, what: str) -> NDArray[np.float64]:
         array = np.asarray(q, dtype=np.float64)

@@ -8,12 +8,13 @@ a finger and the palm, less the structural pairs. When the configuration after t
 has a checked pair closer than the margin, the projection is solved again with those pairs as inequality
 constraints::
 
-    q_c = argmin ||q - q_d||^2  s.t.  tip constraints of R_c,  dist_p(q) >= margin  for the pairs p,  limits
+    q_c = argmin ||q - q_d||^2 + ||q - q_c,prev||^2  s.t.  tip constraints of R_c,  dist_p(q) >= margin  for the pairs p,  limits
 
 The distance is coal's (negative when the proxies overlap) and its gradient is n^T (J_2(w_2) - J_1(w_1)):
 n the unit normal from proxy 1 to proxy 2, J_k(w_k) the Jacobian of the witness point w_k fixed to the
 proxy's link (from Pinocchio's joint Jacobians). The thumb's and a constrained finger's distal links and
-tips are exempt from each other: the fingertip constraint squeezes them into each other on purpose. The
+tips are exempt from each other: the fingertip constraint squeezes them into each other on purpose; so are
+two constrained fingers' (both held 1 cm from the thumb's tip, their tips meet at the object). The
 thumb's and an unconstrained finger's distal links and tips may touch but not interpenetrate (clearance 0,
 not the margin): a pinch without a constraint still closes to contact, as the operator's does.
 Frames with every pair clear cost one distance query per pair and leave q_c bit-identical.
@@ -31,10 +32,10 @@ import pinocchio as pin
 from numpy.typing import NDArray
 
 from respilot.constraints.settings import THUMB
-from respilot.hands.collision import SelfCollisionModel
+from respilot.hands.collision import SelfCollisionModel, pinch_exempt
 from respilot.hands.robot import RobotHand
 
-__all__ = ["GJK_TOLERANCE", "TOUCH_MARGIN_M", "WORKING_BAND_M", "Separation"]
+__all__ = ["GJK_TOLERANCE", "PROXIMAL_WEIGHT", "TOUCH_MARGIN_M", "WORKING_BAND_M", "Separation"]
 
 GJK_TOLERANCE = 1e-9
 """coal's GJK/EPA tolerance [m] for the stage's distance queries."""
@@ -46,6 +47,12 @@ towards the other). 5 mm is about a third of the 16 mm gap between neighbouring 
 
 TOUCH_MARGIN_M = 0.0
 """The clearance [m] of the thumb's fingertip proxies against an unconstrained finger's: touching allowed."""
+
+PROXIMAL_WEIGHT = 1.0
+"""Weight of ``||q - q_c,prev||^2`` beside ``||q - q_d||^2`` in the stage's cost when there is a previous q_c: the
+way a collision is resolved cannot change from one frame to the next at a cost tie (another finger moved
+aside instead), which would be a step. With q_d held still the answer settles where ||q - q_d||^2 is locally
+least while clear (the fixed point meets the stage's own optimality conditions): a lag of about a frame."""
 
 ROUNDS = 3
 """Solves per frame at most: each adds the pairs the previous answer left closer than the margin."""
@@ -162,7 +169,7 @@ class Separation:
         pin.updateGeometryPlacements(self._model, self._data, self._geometry, self._geometry_data)
 
     def _exempt(self, a: int, b: int, pinching: set[str]) -> bool:
-        return self._fingertips_meet(a, b) and bool({self._groups[a], self._groups[b]} & pinching)
+        return pinch_exempt(self._distal[a] and self._distal[b], self._groups[a], self._groups[b], pinching)
 
     def _fingertips_meet(self, a: int, b: int) -> bool:
         """Whether proxies a and b are the thumb's distal link or tip and another finger's."""
@@ -196,9 +203,11 @@ class Separation:
         margins = self.pair_margins_m[checked]
         working = {checked[i] for i in np.flatnonzero(distances < margins + WORKING_BAND_M)}
         q, x0 = q_c.copy(), (q_c if warm is None else warm)
+        # closest to q_d and, by the proximal term, to the previous q_c: the same as closest to their weighted mean
+        target = q_d if warm is None else (q_d + PROXIMAL_WEIGHT * warm) / (1.0 + PROXIMAL_WEIGHT)
         for _ in range(ROUNDS):
             pairs = sorted(working)
-            q = self._solve(q_d, q, x0, pairs, constrained, distance_m, deadline_s)
+            q = self._solve(target, q, x0, pairs, constrained, distance_m, deadline_s)
             x0 = q
             distances = self.distances_m(q, checked)
             closer = {checked[i] for i in np.flatnonzero(distances < margins - self.tolerance_m)}

@@ -60,6 +60,17 @@ class ConstraintConfig:
     time_budget_ms: float | None = None
     self_collision_margin_m: float | None = None
 
+    @property
+    def feasible_m(self) -> float:
+        """The band within which the solvers hold an equality constraint [m] (1e-3 of ``tolerance_m``)."""
+        return 1e-3 * self.tolerance_m
+
+    @property
+    def held_distance_m(self) -> float:
+        """The distance the projection aims at: d plus the solvers' feasibility band, so a solved fingertip
+        distance lies in [d, d + 2 x band] and never below d (the tips are not pressed closer than asked)."""
+        return self.distance_m + self.feasible_m
+
     def __post_init__(self) -> None:
         if not (np.isfinite(self.distance_m) and self.distance_m > 0):
             raise ConfigError(f"constraint distance_m must be positive, got {self.distance_m}")

@@ -3,7 +3,7 @@ on the synthetic operators' sweeps (``respilot evaluate continuity``).
 
 Data path: human frames (the workspace sweeps, 100 Hz) -> one HKVM/DexPilot preset's retargeter frame by frame
 (warm started, as in the pipeline) -> q per frame, its eq.-1 cost and the CPU time of each ``retarget()``.
-The cost excess of a frame is the eq.-1 cost of the output minus the lowest of the plain ``hkvm`` preset's
+The cost excess of a frame is the eq.-1 cost of the output minus the lowest of the ``hkvm_plain`` preset's
 cost on the same frame, a plain solve polished from the output and a fresh cold-start solve: how much
 the continuity settings give up against the unregularised optimum, whichever basin that is in.
 """
@@ -40,7 +40,7 @@ def _retargeter(preset: str, hand: RobotHand) -> VectorMatchingRetargeter:
 def evaluate_continuity(
     sequences: Sequence[FidelitySequence],
     hand: RobotHand,
-    presets: Sequence[str] = ("hkvm", "hkvm_smooth"),
+    presets: Sequence[str] = ("hkvm_plain", "hkvm"),
     *,
     excess: bool = True,
     progress: Callable[[str], None] | None = None,
@@ -50,7 +50,7 @@ def evaluate_continuity(
     say = progress or (lambda text: None)
     if not sequences:
         raise InvalidInputError("the continuity evaluation needs at least one sequence")
-    reference = _retargeter("hkvm", hand)
+    reference = _retargeter("hkvm_plain", hand)
     results: dict[str, dict[str, Any]] = {}
     for preset in presets:
         flips, largest, checks, triggers = 0, 0.0, 0, 0

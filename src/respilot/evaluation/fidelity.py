@@ -11,6 +11,7 @@ palm) and, optionally, real recordings.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -21,7 +22,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from respilot.calibration.model import Calibration
-from respilot.constraints import ConstraintConfig
+from respilot.config.pipeline_methods import SELF_COLLISION_MARGIN_M
 from respilot.errors import InvalidInputError, MissingInputError
 from respilot.evaluation.fidelity_metrics import (
     APART_M,
@@ -34,17 +35,17 @@ from respilot.evaluation.fidelity_metrics import (
     smoothness_metrics,
 )
 from respilot.evaluation.operators import OperatorProfile
-from respilot.factory import CALIBRATED, build_pipeline, intent_for, retargeting_method
+from respilot.factory import CALIBRATED, build_pipeline, constraint_for, intent_for, retargeting_method
 from respilot.frames import HandFrame
 from respilot.hands.collision import SelfCollisionModel
 from respilot.hands.robot import RobotHand
 from respilot.optim.report import Status
 from respilot.pipeline.core import Pipeline
 
-DEFAULT_METHODS: tuple[str, ...] = ("hkvm", "dexpilot", "resgp")
+DEFAULT_METHODS: tuple[str, ...] = ("hkvm", "dexpilot", "resgp", "resgp_intent")
 SAFE_SUFFIX = "_safe"
 """A method name with this suffix (``resgp_safe``) is that method with the projection's self-collision stage on."""
-SAFE_MARGIN_M = 0.001
+SAFE_MARGIN_M = SELF_COLLISION_MARGIN_M
 """The clearance of the ``_safe`` variants [m] (the suggested value of ``ConstraintConfig.self_collision_margin_m``)."""
 MIN_FRAMES = 10
 
@@ -228,8 +229,10 @@ def evaluate_fidelity(
             base = method.removesuffix(SAFE_SUFFIX)
             intent = intent_for(base, sequence.calibration)  # resgp_intent: Res-GP plus the pinch-intent stage
             retargeter = build_method(retargeting_method(base), hand, sequence.calibration, angles)  # type: ignore[arg-type]
-            safe = ConstraintConfig(self_collision_margin_m=SAFE_MARGIN_M) if base != method else None
-            pipeline = build_pipeline(retargeter, constraint=safe, intent=intent)
+            constraint = constraint_for(base)  # resgp_intent: with the self-collision stage
+            if base != method:
+                constraint = dataclasses.replace(constraint, self_collision_margin_m=SAFE_MARGIN_M)
+            pipeline = build_pipeline(retargeter, constraint=constraint, intent=intent)
             trace = run_pipeline(pipeline, sequence.frames, collision)
             stage[method][0].extend(trace.projection_ms)
             stage[method][1].extend(trace.separated)

@@ -98,8 +98,8 @@ def write_fidelity_report(evaluation: dict[str, Any], out: Path, *, wall_s: floa
         f"fingertip spheres touching (tip centres <= {1e3 * CONTACT_M:.0f} mm); overclosed: centres < "
         f"{1e3 * OVERCLOSED_M:.0f} mm; false engagement: share of frames far from a pinch (> 40 mm) with that "
         "finger's constraint engaged; flips: frames with a joint step > 0.5 rad; self-collision: frames with "
-        "proxies of different fingers (or a finger and the palm) interpenetrating by more than 1 mm, the pinching "
-        "pair's distal links exempt.\n\n" + table + timing
+        "proxies of different fingers (or a finger and the palm) interpenetrating by more than 1 mm, the distal "
+        "links of the thumb and a pinching finger, and of two fingers pinching together, exempt.\n\n" + table + timing
     )
     payload = {key: value for key, value in evaluation.items() if key != "traces"}
     if wall_s is not None:

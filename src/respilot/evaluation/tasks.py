@@ -3,7 +3,9 @@
 Each task's script is played by the operator it was written for through Res-GP with the constraints the
 script uses (``resgp``), through Res-GP without them (``resgp_no_constraints``: the same script, no pedal
 presses), and, unchanged, through HKVM, DexPilot and Joint (``hkvm``, ``dexpilot``, ``joint``, with the
-script's pedal presses). Runs are on the simulated clock, so the same scripts give the same scores.
+script's pedal presses). Opt-in, ``resgp_intent`` (:data:`OPT_IN_TASK_METHODS`): Res-GP with pinch intent, the
+script without its pedal presses (the scripted hand's own pinches engage the constraints). Runs are on the
+simulated clock, so the same scripts give the same scores.
 Writes ``tasks.json`` (``{"results": {METHOD: {TASK: {"score": .., "time_s": ..}}}}``), ``tasks.md``,
 ``tasks.png`` (a bar chart like the paper's task figure), one video (MP4) or PNG strip per task and
 method under ``videos/`` and the run records under ``records/``.
@@ -21,9 +23,12 @@ from typing import Any
 
 from respilot.io.atomic import write_text_atomic
 
-__all__ = ["TASK_METHODS", "TaskOutcome", "evaluate_tasks", "run_one"]
+__all__ = ["OPT_IN_TASK_METHODS", "TASK_METHODS", "TaskOutcome", "evaluate_tasks", "run_one"]
 
 TASK_METHODS: tuple[str, ...] = ("resgp", "resgp_no_constraints", "hkvm", "dexpilot", "joint")
+"""The paper's comparison (the default)."""
+OPT_IN_TASK_METHODS: tuple[str, ...] = ("resgp_intent",)
+"""Methods beyond the paper that ``--methods`` also takes: Res-GP with pinch intent in place of the pedals."""
 TASK_LABELS = {"rot_h": "Rot H", "rot_v": "Rot V", "p_to_q": "P-to-Q", "wrench": "Wrench", "card": "Card", "pivot": "Pivot"}
 """The paper's short task names."""
 METHOD_LABELS = {
@@ -32,6 +37,7 @@ METHOD_LABELS = {
     "hkvm": "HKVM",
     "dexpilot": "DexPilot",
     "joint": "Joint",
+    "resgp_intent": "Res-GP + pinch intent",
 }
 
 
@@ -55,7 +61,7 @@ def run_one(task_name: str, method: str, out: str, video: str) -> TaskOutcome:
 
     hand = RobotHand.load()
     task = get_task(task_name)
-    base = "resgp" if method.startswith("resgp") else method
+    base = "resgp" if method == "resgp_no_constraints" else method
     pipeline = task_pipeline(base, hand, task_calibration(hand))  # the calibration is fitted once per process
     observers: list[Any] = []
     path = ""
@@ -64,7 +70,9 @@ def run_one(task_name: str, method: str, out: str, video: str) -> TaskOutcome:
 
         path = str(Path(out) / "videos" / f"{task_name}_{method}.{video}")
         observers.append(VideoRecorder(path, fps=20, view="task", width=400, height=300))
-    run = run_task(task, pipeline, method=method, use_pedal=method != "resgp_no_constraints", observers=observers)
+    # the script's pedal presses, but not without constraints nor with pinch intent (run_task's default there)
+    use_pedal = False if method == "resgp_no_constraints" else None
+    run = run_task(task, pipeline, method=method, use_pedal=use_pedal, observers=observers)
     for observer in observers:
         observer.close()
     save_sim_record(run, Path(out) / "records" / f"{task_name}_{method}.npz", keypoint_names=hand.keypoint_names)
@@ -133,7 +141,7 @@ def write_task_report(outcomes: dict[str, dict[str, TaskOutcome]], out: Path, ta
         "",
         "Score per task (1 success, 0.5 final state with a task constraint violated, 0 fail) and completion time "
         "(simulated seconds from the script's start). Every method plays the same scripts; `resgp_no_constraints` "
-        "plays them without the pedal presses.",
+        "plays them without the pedal presses, `resgp_intent` without them too (pinch intent engages the constraints).",
         "",
         header,
         "|" + "---|" * (len(task_names) + 2),
@@ -178,7 +186,7 @@ def plot_task_scores(outcomes: dict[str, dict[str, TaskOutcome]], path: Path, ta
     methods = list(outcomes)
     x = np.arange(len(task_names))
     width = 0.8 / max(len(methods), 1)
-    colours = ["#2a7f62", "#8fd0b5", "#c0504d", "#e39b45", "#6c7a89"]
+    colours = ["#2a7f62", "#8fd0b5", "#c0504d", "#e39b45", "#6c7a89", "#4f6fb0"]
     fig, ax = plt.subplots(figsize=(9, 3.6), dpi=130)
     for i, method in enumerate(methods):
         scores = [outcomes[method][t].score if t in outcomes[method] else 0.0 for t in task_names]

@@ -10,8 +10,9 @@ overlap in the open hand (q = 0; on the Allegro hand the thumb's rotary base aga
 
 A frame is in self-collision when some checked pair interpenetrates by more than ``penetration_m``
 (default 1 mm, above the proxies' grazing contacts). The fingers of an active pinch are exempt from
-each other where they are meant to meet: the distal link and tip proxies of the thumb and the pinching
-finger (touching there is the point of a pinch).
+each other where they are meant to meet (:func:`pinch_exempt`): the distal link and tip proxies of the
+thumb and the pinching finger (touching there is the point of a pinch), and those of two fingers that
+pinch together.
 """
 
 from __future__ import annotations
@@ -125,7 +126,17 @@ class SelfCollisionModel:
         return found
 
     def _exempt(self, a: int, b: int, pinching: Collection[str]) -> bool:
-        if not (self._distal[a] and self._distal[b]):
-            return False
-        groups = {self.groups[a], self.groups[b]}
-        return "thumb" in groups and bool(groups & set(pinching))
+        return pinch_exempt(self._distal[a] and self._distal[b], self.groups[a], self.groups[b], pinching)
+
+
+def pinch_exempt(distal: bool, first: str, second: str, pinching: Collection[str]) -> bool:
+    """Whether two proxies (of groups ``first`` and ``second``, ``distal``: both a distal link or tip) may
+    touch while the fingers ``pinching`` pinch: the thumb and a pinching finger meet there, and so do two
+    fingers pinching together (each held at the pinch distance from the thumb's tip, their tips meet at
+    the object: on the Allegro hand two tips 10 mm from the thumb's are at most 20 mm apart, closer than
+    the 24 mm their spheres need)."""
+    if not distal:
+        return False
+    if "thumb" in (first, second):
+        return first in pinching or second in pinching
+    return first in pinching and second in pinching

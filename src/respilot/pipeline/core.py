@@ -57,6 +57,8 @@ class PipelineResult(NamedTuple):
         constraint_residual_m: largest constraint violation after the projection (0 with R_c empty).
         q_d: (n,) the configuration before the constraint projection (the retargeter's output).
         intent: with a pinch-intent stage, why R_c is what it is (``index: intent 12 mm``); else empty.
+        intent_states: with a pinch-intent stage, (finger, state) after this frame, the state ``free``, ``intent``,
+            ``pedal`` or ``held_open`` (:meth:`respilot.pipeline.intent.PinchIntent.states`); else empty.
     """
 
     q_c: NDArray[np.float64]
@@ -69,6 +71,7 @@ class PipelineResult(NamedTuple):
     constraint_residual_m: float
     q_d: NDArray[np.float64]
     intent: str = ""
+    intent_states: tuple[tuple[str, str], ...] = ()
 
 
 _OK = (Status.CONVERGED, Status.ROUNDOFF)
@@ -149,9 +152,10 @@ class Pipeline:
                 status, message = projected.status, f"constraints: {projected.message or projected.status}"
             q_c = projected.q
             if self.intent is not None:
-                q_c = self.intent.blend(q_d, q_c, self.hand.lower_rad, self.hand.upper_rad)
-                if self.projector.separation is not None:  # the blend can bring links together again
-                    q_c = self.projector.keep_clear(q_c, constrained)
+                projector, pinching, previous = self.projector, constrained, self._safe_q
+                clear = None if projector.separation is None else (lambda q: projector.keep_clear(q, pinching, previous))
+                detour = projected.separated_pairs > 0
+                q_c = self.intent.blend(q_d, q_c, self.hand.lower_rad, self.hand.upper_rad, clear, detour)
         except Exception as error:  # any stage, any exception: hold the last safe command and say why
             q_c, status = self._safe_q, Status.HELD
             message = f"{stage}: {type(error).__name__} at frame t={frame.timestamp_s:.3f} s: {error}"
@@ -166,4 +170,7 @@ class Pipeline:
             constraint_ms=(end - after_retarget) * 1e3,
             total_ms=(end - start) * 1e3,
         )
-        return PipelineResult(q_c.copy(), status, message, constrained, applied, timings, frame.timestamp_s, residual_m, q_d, why)
+        states = tuple(self.intent.states().items()) if self.intent is not None else ()
+        return PipelineResult(
+            q_c.copy(), status, message, constrained, applied, timings, frame.timestamp_s, residual_m, q_d, why, states
+        )

@@ -37,6 +37,7 @@ __all__ = [
     "TaskRun",
     "build_task_simulation",
     "default_operator",
+    "has_intent",
     "run_task",
     "task_calibration",
     "task_pipeline",
@@ -87,14 +88,25 @@ _CALIBRATIONS: dict[tuple[str, str, SyntheticOperator], Calibration] = {}
 
 def task_pipeline(method: str, hand: RobotHand, calibration: Calibration | None) -> Pipeline:
     """Algorithm 2 for ``method`` (the paper's 1 cm constraint distance), deterministic: the shipped settings
-    without wall-clock deadlines (Res-GP's come from the calibration, :func:`task_calibration`)."""
-    from respilot.factory import build_pipeline, build_retargeter, resolve_config
+    without wall-clock deadlines (Res-GP's come from the calibration, :func:`task_calibration`).
 
-    if method in ("resgp", "resnn", "gp", "nn", "joint"):
-        retargeter = build_retargeter(method, hand, calibration=calibration)
+    A pipeline method (``resgp_intent``) adds its stages: the pinch intent with the thresholds of the same
+    calibration's pinch poses and its projection settings (:func:`respilot.factory.constraint_for`)."""
+    from respilot.factory import build_pipeline, build_retargeter, constraint_for, intent_for, resolve_config, retargeting_method
+
+    base = retargeting_method(method)
+    if base in ("resgp", "resnn", "gp", "nn", "joint"):
+        retargeter = build_retargeter(base, hand, calibration=calibration)
     else:
-        retargeter = build_retargeter(without_deadlines(resolve_config(method)), hand)
-    return build_pipeline(retargeter)
+        retargeter = build_retargeter(without_deadlines(resolve_config(base)), hand)
+    return build_pipeline(retargeter, constraint=constraint_for(method), intent=intent_for(method, calibration, hand))
+
+
+def has_intent(method: str) -> bool:
+    """Whether ``method`` engages the constraints by pinch intent (then a task's script plays without its pedal)."""
+    from respilot.config.pipeline_methods import INTENT_METHODS
+
+    return method in INTENT_METHODS
 
 
 def build_task_simulation(task: Task, hand: RobotHand, params: SimParameters | None = None) -> HandSimulation:
@@ -147,7 +159,7 @@ def run_task(
     method: str = "",
     hand: RobotHand | None = None,
     operator: SyntheticOperator | None = None,
-    use_pedal: bool = True,
+    use_pedal: bool | None = None,
     params: SimParameters | None = None,
     glove_rate_hz: float = 120.0,
     source: FrameSource | None = None,
@@ -166,7 +178,10 @@ def run_task(
         method: the method's name, for the record.
         hand: the robot hand (needed only with a worker).
         operator: who plays the script (default: the operator it was written for).
-        use_pedal: False plays the script without its pedal presses (no constraints).
+        use_pedal: False plays the script without its pedal presses (no constraints, unless an intent stage
+            engages them); None (the default): with them, except for a pipeline with pinch intent (a
+            ``Pipeline`` with an ``intent`` stage, or ``method`` one of the intent methods), where the
+            operator's own pinches engage the constraints in place of the script's pedal.
         params: physics and PD settings.
         glove_rate_hz: the scripted glove's sample rate.
         source: frames from elsewhere (a recording) instead of the task's script.
@@ -183,6 +198,8 @@ def run_task(
     elif hand is None:
         raise ValueError("run_task needs the hand when given a worker instead of a pipeline")
     simulation = build_task_simulation(task, hand, params)
+    if use_pedal is None:
+        use_pedal = not (has_intent(method) or (isinstance(pipeline, Pipeline) and pipeline.intent is not None))
     script = task.script() if use_pedal else task.script().without_pedal()
     frames = source if source is not None else ScriptedOperatorSource(script, operator, rate_hz=glove_rate_hz)
     controller = Controller(hand, ControllerConfig(control_rate_hz=params.control_rate_hz))

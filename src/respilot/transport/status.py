@@ -8,6 +8,11 @@ Where this sits: beside the command sinks of a live run (``respilot teleop --sou
 * the command's status (``converged``, ``stale`` while the input has stopped and the command is held,
   ``held``, ``infeasible``, ...; component ``command``), with its message.
 
+With a pinch-intent stage (``--method resgp_intent``) it is also the loop's ``on_result`` callback and reports
+each finger's engagement and release (component ``intent``, status ``<finger> engaged``, ``<finger> released``
+or ``<finger> held open``, the message saying by what and the tip gap: ``intent 12 mm``, ``pedal 30 mm``);
+without one, results add nothing.
+
 So a glove that disconnects mid-run shows up at once as ``frame_source: stalled`` (or ``disconnected``) and,
 after the controller's stale timeout, ``command: stale``, while the last safe command is held; both go to
 every listener given (a :class:`~respilot.transport.sinks.ZenohStatusPublisher`, a printer, a recorder).
@@ -15,16 +20,22 @@ every listener given (a :class:`~respilot.transport.sinks.ZenohStatusPublisher`,
 
 from __future__ import annotations
 
+import re
 import time
 from collections.abc import Callable, Sequence
 from typing import Any
 
 from respilot.pipeline.controller import Command
 
-__all__ = ["StatusListener", "StatusMonitor", "print_status"]
+__all__ = ["INTENT_COMPONENT", "StatusListener", "StatusMonitor", "intent_change", "intent_gaps", "print_status"]
 
 StatusListener = Callable[[str, str, str], None]
 """Called with ``(component, status, message)`` on each change."""
+
+INTENT_COMPONENT = "intent"
+"""The component of the pinch intent's engagement and release."""
+
+_REASON = re.compile(r"(\w+): (\w+) (\S+ mm)")  # one finger of PinchIntent's reason: "index: intent 12 mm"
 
 
 def print_status(stream: Any = None) -> StatusListener:
@@ -39,15 +50,37 @@ def print_status(stream: Any = None) -> StatusListener:
     return listener
 
 
+def intent_gaps(reason: str) -> dict[str, str]:
+    """Each finger's thumb-tip gap (``"12 mm"``) in a pipeline result's pinch-intent reason
+    (``"index: intent 12 mm, middle: held_open 25 mm"``); fingers the reason leaves out (free ones) are missing."""
+    return {match[1]: match[3] for match in _REASON.finditer(reason)}
+
+
+def intent_change(finger: str, state: str, reason: str = "") -> tuple[str, str]:
+    """The ``(status, message)`` told when ``finger``'s pinch-intent state becomes ``state`` (``free``, ``intent``,
+    ``pedal``, ``held_open``); ``reason`` is the result's intent reason, where the tip gap is read from."""
+    gaps = intent_gaps(reason)
+    gap = f" {gaps[finger]}" if finger in gaps else ""
+    if state == "intent":
+        return f"{finger} engaged", f"intent{gap}"
+    if state == "pedal":
+        return f"{finger} engaged", f"pedal{gap}"
+    if state == "held_open":
+        return f"{finger} held open", f"pedal{gap}"
+    return f"{finger} released", ""
+
+
 class StatusMonitor:
-    """A command sink (``write``/``close``) that reports status changes of the source and the command.
+    """A command sink (``write``/``close``) that reports status changes of the source and the command, and a
+    ``LoopRunner`` ``on_result`` callback (:meth:`on_result`) that reports the pinch intent's changes per finger.
 
     Args:
         source: the frame source (anything with a ``status`` attribute; ``last_error`` and
             ``disconnect_reason`` are read when present).
         listeners: where changes go; a listener that raises is dropped from this run (counted in ``errors``).
         repeat: listeners that are also told the current status of every component every ``repeat_period_s``
-            (the network: a screen or a pedal box that joins late learns the state within that time).
+            (the network: a screen or a pedal box that joins late learns the state within that time; for the
+            intent, each finger whose state has been told).
         repeat_period_s: how often ``repeat`` hears the current status [s, wall clock].
     """
 
@@ -65,14 +98,18 @@ class StatusMonitor:
         self.repeat_period_s = float(repeat_period_s)
         self.errors = 0
         self.changes: list[tuple[float, str, str, str]] = []
-        self._last: dict[str, str] = {}
-        self._messages: dict[str, str] = {}
+        self._last: dict[str, tuple[str, str, str]] = {}  # key -> (component, status, message)
+        self._intent: dict[str, str] = {}  # finger -> its last pinch-intent state
         self._repeated_at = time.monotonic()
 
-    def _tell(self, component: str, status: str, message: str) -> None:
-        if self._last.get(component) == status:
+    def _tell(self, component: str, status: str, message: str, key: str | None = None) -> None:
+        key = component if key is None else key
+        if key in self._last and self._last[key][1] == status:
             return
-        self._last[component], self._messages[component] = status, message
+        self._report(key, component, status, message)
+
+    def _report(self, key: str, component: str, status: str, message: str) -> None:
+        self._last[key] = (component, status, message)
         self.changes.append((time.time(), component, status, message))
         self._call(self.listeners, component, status, message)
 
@@ -89,8 +126,8 @@ class StatusMonitor:
         if not self.repeat or now - self._repeated_at < self.repeat_period_s:
             return
         self._repeated_at = now
-        for component, status in self._last.items():
-            self._call(self.repeat, component, status, self._messages[component])
+        for component, status, message in list(self._last.values()):
+            self._call(self.repeat, component, status, message)
 
     def check_source(self) -> None:
         """Report the frame source's status if it changed."""
@@ -105,6 +142,20 @@ class StatusMonitor:
         if status in ("stalled", "disconnected") and last_error:
             reason = f"{reason}; last bad message: {last_error}" if reason else f"last bad message: {last_error}"
         self._tell("frame_source", status, reason)
+
+    def on_result(self, result: Any) -> None:
+        """Report each finger whose pinch-intent state changed with this pipeline result (its ``intent_states``
+        and ``intent`` reason; a result without them, no intent stage, reports nothing). Every finger starts free:
+        one that stays free is never told."""
+        states = getattr(result, "intent_states", ())
+        if not states:
+            return
+        reason = str(getattr(result, "intent", ""))
+        for finger, state in states:
+            if self._intent.get(finger, "free") == state:
+                continue
+            self._intent[finger] = state
+            self._report(f"{INTENT_COMPONENT}:{finger}", INTENT_COMPONENT, *intent_change(finger, state, reason))
 
     def write(self, command: Command) -> None:
         self.check_source()

@@ -5,8 +5,9 @@ Where it sits in the data path: beside the control loop, never in it. The loop h
 each of those only stores a reference to the newest value. The view's own thread wakes at ``rate_hz``
 (30 by default), takes the newest values and pushes what changed to the browser: the operator's 21
 keypoints and bones, the robot hand posed by forward kinematics at the commanded q, R_c (fingertip colours
-and a panel), the stage timings and the status. A slow browser, or a slow forward kinematics, only makes
-the picture older; the 300 Hz loop never waits for it.
+and a panel), with pinch intent each finger's intent state (a panel; held-open fingertips teal), the stage
+timings and the status. A slow browser, or a slow forward kinematics, only makes the picture older; the
+300 Hz loop never waits for it.
 
 Guided calibration uses the same page: :meth:`LiveView.show_calibration_pose` draws the target robot pose
 and the instruction, and the panel's Redo and Skip buttons arrive as callbacks (:meth:`LiveView.on_command`)
@@ -34,6 +35,7 @@ from respilot.pipeline.core import PipelineResult
 from respilot.pipeline.latency import LatencyHistogram
 from respilot.pipeline.worker import SWITCH_INTERVAL_S
 from respilot.view.hand_geometry import HandGeometry, hand_geometry
+from respilot.view.panels import calibration_text, constraints_text, intent_text, status_text, timings_text
 from respilot.view.scene import HandScene
 
 __all__ = ["COMMANDS", "CalibrationPose", "LiveView"]
@@ -59,7 +61,8 @@ class CalibrationPose:
 
 
 class LiveView:
-    """A viser page with both hands, R_c, the stage timings and the status, updated from its own thread.
+    """A viser page with both hands, R_c, the pinch intent, the stage timings and the status, updated from its own
+    thread.
 
     Args:
         hand: the robot hand the commands are for.
@@ -242,6 +245,9 @@ class LiveView:
         self._status = gui.add_markdown("**waiting for the first frame**")
         with gui.add_folder("Constraints (R_c)"):
             self._constraints = gui.add_markdown("none")
+        self._intent_folder = gui.add_folder("Pinch intent", visible=False)  # shown once a result has intent states
+        with self._intent_folder:
+            self._intent = gui.add_markdown("")
         with gui.add_folder("Stage timings [ms]"):
             self._timings = gui.add_markdown("no result yet")
         self._calibration_folder = gui.add_folder("Calibration", visible=False)
@@ -288,6 +294,7 @@ class LiveView:
             constrained = result.constrained
         elif command is not None:
             constrained = command.constrained
+        states = () if result is None else result.intent_states
         scene = self.scene
         with self.server.atomic():
             keypoints = None if frame is None else frame.keypoints_palm_m
@@ -298,23 +305,29 @@ class LiveView:
             if self._changed("keypoints", keypoints):
                 scene.set_human(keypoints)
             shown = frozenset() if calibration is not None else constrained
-            if self._changed("constrained", (shown, calibration is not None)):
-                scene.set_human_colours(shown)
-                scene.set_robot_colours(shown, target=calibration is not None)
-                self._constraints.content = _constraints_text(self.geometry, shown)
+            shown_states = () if calibration is not None else states
+            held = frozenset(f for f, state in shown_states if state == "held_open")
+            if self._changed("constrained", (shown, shown_states, calibration is not None)):
+                scene.set_human_colours(shown, held)
+                scene.set_robot_colours(shown, target=calibration is not None, held_open=held)
+                self._constraints.content = constraints_text(self.geometry, shown, shown_states)
+            reason = "" if result is None else result.intent
+            if self._changed("intent", (states, reason)):
+                self._intent_folder.visible = bool(states)
+                self._intent.content = intent_text(states, reason) if states else ""
             q = calibration.robot_q_rad if calibration is not None else (command.q if command is not None else None)
             if q is None and result is not None:
                 q = result.q_c
             if q is not None and self._changed("q", q):
                 scene.set_robot(np.asarray(q, dtype=np.float64))
             if result is not None and self._changed("result", result):
-                self._timings.content = _timings_text(result)
+                self._timings.content = timings_text(result)
             if self._changed("calibration", calibration):
                 self._calibration_folder.visible = calibration is not None
                 scene.set_instruction(None if calibration is None else calibration.instruction)
                 if calibration is not None:
-                    self._calibration_text.content = _calibration_text(calibration)
-            status = _status_text(
+                    self._calibration_text.content = calibration_text(calibration)
+            status = status_text(
                 frame, result, command, self._frames_seen, self._run_ended, calibration is not None, self.geometry.source
             )
             if self._changed("status", status):
@@ -323,47 +336,3 @@ class LiveView:
 
 
 _NOTHING = object()
-
-
-def _constraints_text(geometry: HandGeometry, constrained: frozenset[str]) -> str:
-    fingers = [f for f in geometry.hand.fingertips if f != "thumb"]
-    rows = [f"- {'**' + f + '** to the thumb (orange)' if f in constrained else f + ': free'}" for f in fingers]
-    return "\n".join(rows) if constrained else "none: every finger free\n\n" + "\n".join(rows)
-
-
-def _timings_text(result: PipelineResult) -> str:
-    t = result.timings
-    return (
-        "| toggles | base | residual | constraint | total |\n|---|---|---|---|---|\n"
-        f"| {t.toggles_ms:.3f} | {t.base_ms:.3f} | {t.residual_ms:.3f} | {t.constraint_ms:.3f} | {t.total_ms:.3f} |"
-    )
-
-
-def _calibration_text(pose: CalibrationPose) -> str:
-    state = f"\n\n_{pose.state_text}_" if pose.state_text else ""
-    return f"**pose {pose.index + 1} of {pose.total}: {pose.pose_id}**\n\n{pose.instruction}{state}"
-
-
-def _status_text(
-    frame: HandFrame | None,
-    result: PipelineResult | None,
-    command: Command | None,
-    frames_seen: int,
-    ended: bool,
-    calibrating: bool,
-    source: str,
-) -> str:
-    lines = ["**calibration**" if calibrating else ("**run ended**" if ended else "**live**")]
-    if frame is None:
-        lines.append("waiting for the first frame")
-    else:
-        keypoints = "" if frame.keypoints_palm_m is not None else " (glove angles only: drawn on a model hand)"
-        lines.append(f"frames: {frames_seen}, newest t = {frame.timestamp_s:.3f} s{keypoints}")
-    if command is not None:
-        lines.append(
-            f"command t = {command.time_s:.3f} s: `{command.status}`" + (f": {command.message}" if command.message else "")
-        )
-    if result is not None:
-        lines.append(f"pipeline: `{result.status}`" + (f": {result.message}" if result.message else ""))
-    lines.append(f"robot shapes: {source}")
-    return "\n\n".join(lines)

@@ -48,6 +48,7 @@ _LINK_RGB = (52, 55, 64)
 _TARGET_LINK_RGB = (70, 110, 190)  # a calibration target pose
 _TIP_RGB = (165, 168, 178)
 _CONSTRAINED_RGB = (255, 120, 0)
+_HELD_OPEN_RGB = (0, 170, 190)  # pinch intent: a finger held open by a press (teal)
 _JOINT_RGB = (40, 40, 48)
 
 _SPACING_M = 0.14
@@ -158,27 +159,30 @@ class HandScene:
             "/calibration/instruction", "", position=(0.0, 0.0, 0.30), visible=False, font_screen_scale=1.2
         )
 
-    def keypoint_colours(self, constrained: frozenset[str]) -> NDArray[np.uint8]:
-        """(21, 3) colours of the operator's keypoints: the fingertips of R_c's fingers (and the thumb's) highlighted."""
+    def keypoint_colours(self, constrained: frozenset[str], held_open: frozenset[str] = frozenset()) -> NDArray[np.uint8]:
+        """(21, 3) colours of the operator's keypoints: the fingertips of R_c's fingers (and the thumb's) orange,
+        those of fingers the pinch intent holds open teal."""
         colours = np.array([_JOINT_RGB] * N_KEYPOINTS, dtype=np.uint8)
         anchored = constrained | ({"thumb"} if constrained else set())
-        for finger in anchored:
+        for finger, rgb in [(f, _HELD_OPEN_RGB) for f in held_open - anchored] + [(f, _CONSTRAINED_RGB) for f in anchored]:
             name = f"{finger}_tip"
             if name in KEYPOINT_NAMES:
-                colours[keypoint_index(name)] = _CONSTRAINED_RGB
+                colours[keypoint_index(name)] = rgb
         return colours
 
-    def robot_colours(self, constrained: frozenset[str], *, target: bool) -> NDArray[np.uint8]:
-        """(S, 3) colours of the robot's shapes: R_c's fingertips (and the thumb's) orange."""
+    def robot_colours(
+        self, constrained: frozenset[str], *, target: bool, held_open: frozenset[str] = frozenset()
+    ) -> NDArray[np.uint8]:
+        """(S, 3) colours of the robot's shapes: R_c's fingertips (and the thumb's) orange, held-open ones teal."""
         anchored = constrained | ({"thumb"} if constrained else set())
         link = _TARGET_LINK_RGB if target else _LINK_RGB
-        return np.array(
-            [
-                (_CONSTRAINED_RGB if shape.finger in anchored else _TIP_RGB) if shape.is_tip else link
-                for shape in self.geometry.shapes
-            ],
-            dtype=np.uint8,
-        )
+
+        def tip(finger: str | None) -> tuple[int, int, int]:
+            if finger in anchored:
+                return _CONSTRAINED_RGB
+            return _HELD_OPEN_RGB if finger in held_open else _TIP_RGB
+
+        return np.array([tip(shape.finger) if shape.is_tip else link for shape in self.geometry.shapes], dtype=np.uint8)
 
     def robot_world_points_m(self, q_rad: NDArray[np.float64]) -> NDArray[np.float64]:
         """(S, 3) where the robot's shapes are drawn in the scene's world frame [m] (their centres, at ``q_rad``)."""
@@ -200,8 +204,8 @@ class HandScene:
         self._bones.visible = True
         self._joints.visible = True
 
-    def set_human_colours(self, constrained: frozenset[str]) -> None:
-        self._joints.colors = self.keypoint_colours(constrained)
+    def set_human_colours(self, constrained: frozenset[str], held_open: frozenset[str] = frozenset()) -> None:
+        self._joints.colors = self.keypoint_colours(constrained, held_open)
 
     def set_robot(self, q_rad: NDArray[np.float64]) -> None:
         """Pose the robot's shapes for ``q_rad`` ((n,) [rad], the hand's joint order)."""
@@ -210,8 +214,8 @@ class HandScene:
             handle.batched_positions = positions[index]
             handle.batched_wxyzs = wxyzs[index]
 
-    def set_robot_colours(self, constrained: frozenset[str], *, target: bool) -> None:
-        colours = self.robot_colours(constrained, target=target)
+    def set_robot_colours(self, constrained: frozenset[str], *, target: bool, held_open: frozenset[str] = frozenset()) -> None:
+        colours = self.robot_colours(constrained, target=target, held_open=held_open)
         for handle, index in self._batches:
             handle.batched_colors = colours[index]
 

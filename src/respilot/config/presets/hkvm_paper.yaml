@@ -10,3 +10,5 @@ time_budget_ms: 100
 cold_start: {seeds: [rest], solvers: [slsqp]}
 slsqp: {ftol_rel: 0.0, xtol_rel: 0.0, max_evals: 0}   # no stopping rule but the time budget
 human_hand: {length_m: 0.19, breadth_m: 0.085}
+continuity: null        # eq. 1 as written: no temporal term ...
+recovery: null          # ... and no fresh solves

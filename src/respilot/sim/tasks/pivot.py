@@ -40,12 +40,16 @@ Detector (:meth:`PivotTask.score`), from the screwdriver's pose and the fingerti
 - 0 when it is not held at the end (dropped) or does not end pointing down.
 
 Script (:meth:`PivotTask.script`). Made the way an operator practises it, with Res-GP, watching rendered
-frames and the screwdriver's angle: the operator holds ``power_cylinder`` throughout, with the index,
-middle and ring constraints on from the start (pedals at 0 s: all three tips pulled toward the thumb,
-a firm four-finger grasp), lets the ring and then the middle constraint go (2.5 and 2.7 s) so that only
-the thumb-index pinch holds it (Res-GP's ``power_cylinder`` middle and ring tips sit off the handle, so
-they loosen), watches it swing down about the pinch in about 3 s, and at 6.5 s closes the middle finger
-on the hanging handle again (pedal). The script was not adjusted for any baseline.
+frames and the screwdriver's angle: the operator holds the handle with the thumb and three fingertips
+(``power_cylinder``, the 7 cm bottle grasp, three quarters of the way to ``quadpod``: tips 21, 19 and
+26 mm from the thumb, as the robot's hold the 26 mm handle), with the index, middle and ring constraints
+on from the start (pedals at 0 s: all three tips pulled toward the thumb, a firm four-finger grasp),
+relaxes the ring and then the middle finger to the bottle grasp's curl and lets their constraints go
+(2.5 and 2.7 s) so that only the thumb-index pinch holds it, watches it swing down about the pinch in
+about 3 s, and at 6.5 s closes the middle finger on the hanging handle again (pedal). Until the pinch
+intent was tried on it the operator held ``power_cylinder`` itself throughout (55-67 mm tip gaps, not a
+pinch), leaning on the pedals for the squeeze; the grasp was closed onto the handle then (the pedal run
+still scores 1). The script was not adjusted for any baseline.
 """
 
 from __future__ import annotations
@@ -55,9 +59,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from respilot.glove import GLOVE_CHANNELS
 from respilot.hands.robot import RobotHand
 from respilot.sim.hand_model import Mounting
-from respilot.sim.script import OperatorScript, pose
+from respilot.sim.script import OperatorScript, blend, pose
 from respilot.sim.sink import TaskTrace
 from respilot.sim.tasks.base import Task, TaskScore
 from respilot.sim.tasks.screwdriver import (
@@ -136,17 +141,31 @@ class PivotTask(Task):
         return hand.clip(np.deg2rad(np.array(START_Q_DEG, dtype=np.float64)))
 
     def script(self) -> OperatorScript:
-        grasp = pose("power_cylinder")
+        bottle = pose("power_cylinder")
+        grasp = blend(bottle, pose("quadpod"), 0.75)  # the tips closed on the 26 mm handle (21, 19, 26 mm from the thumb)
+
+        def relaxed(*fingers: str) -> NDArray[np.float64]:
+            """The grasp with these fingers back in the bottle grasp's curl (off the handle)."""
+            angles = grasp.copy()
+            for finger in fingers:
+                index = [i for i, name in enumerate(GLOVE_CHANNELS) if name.startswith(f"{finger}_")]
+                angles[index] = bottle[index]
+            return angles
+
         return OperatorScript.build(
             [
-                (0.0, grasp, "hold the screwdriver with all four fingers"),
-                (2.5, grasp, "hold"),
-                (4.0, grasp, "middle and ring let go: it swings down about the thumb-index pinch"),
-                (3.0, grasp, "middle closed on the hanging handle again"),
+                (0.0, grasp, "hold the screwdriver with the thumb and three fingertips"),
+                (2.25, grasp, "hold"),
+                (0.4, relaxed("ring"), "ring lets go"),
+                (0.25, relaxed("ring", "middle"), "middle lets go: it swings down about the thumb-index pinch"),
+                (3.4, relaxed("ring", "middle"), "swinging"),
+                (0.4, relaxed("ring"), "middle closed on the hanging handle again"),
+                (2.8, relaxed("ring"), "hold"),
             ],
             [(0.0, "index"), (0.0, "middle"), (0.0, "ring"), (2.5, "ring"), (2.7, "middle"), (6.5, "middle")],
-            notes="Held with constraints on index, middle and ring; ring and middle released so the screwdriver pivots "
-            "about the thumb-index pinch; the middle closed on it again once it hangs down.",
+            notes="Held by the thumb and three fingertips with constraints on index, middle and ring; ring and middle "
+            "relaxed and released so the screwdriver pivots about the thumb-index pinch; the middle closed on it again "
+            "once it hangs down.",
         )
 
     def score(self, trace: TaskTrace) -> TaskScore:

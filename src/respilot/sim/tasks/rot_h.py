@@ -36,9 +36,11 @@ half of the task:
    clear of the palm (its lowest corner about 3 cm up);
 3. the middle finger curls under the hanging cube and pushes its lower finger-side edge toward the
    wrist: the held cube tilts 30-40 deg;
-4. the hand lowers, the pedal releases the pinch (8.95 s) and the hand opens: the cube falls over onto
-   its ring-side face (its top now faces the ring side), turned 90 deg about a horizontal axis along
-   the palm with about 8 deg of yaw, 3-4 cm toward the wrist from where it started.
+4. the hand lowers, the pedal releases the pinch (8.95 s) and the hand opens. The script was practised
+   with a base that solved eq. 1 as written: there the ring abduction jumped to its mirrored optimum at
+   the release, and that jump tipped the cube over onto its ring-side face (turned 90 deg about a
+   horizontal axis). respilot's HKVM base no longer jumps (continuity), and the cube is put back nearly
+   upright (tilted about 8 deg). It scores 0 either way.
 
 Repeating the half-step does not finish the flip: the cube now lies toward the wrist, where the thumb
 (which reaches at most about 5 cm from the finger bases at the cube's height) and the curled fingers

@@ -1,6 +1,5 @@
-# HKVM (paper eq. 1, as preset hkvm) with continuity and tracking-loss recovery switched on.
-#   warm-started solves minimise  sum_i ||r_i(q) - beta h_i||^2 + gamma ||q||^2 + w ||q - q_prev||^2
-#   and every 10 frames a fresh solve; a basin at least 10 % cheaper is blended to over 100 ms.
+# HKVM (paper eq. 1) warm-started from the previous output as written: preset hkvm without continuity and
+# tracking-loss recovery (an abduction can jump between mirrored optima in one frame; for comparison).
 method: hkvm
 beta: 1.6               # human -> robot vector scale
 gamma: 0.0025           # weight of ||q||^2 (biases toward the open hand)
@@ -23,9 +22,5 @@ cold_start:             # the first frame: every seed with every solver, lowest 
 newton: {decrease_tol: 1.0e-10, gradient_tol: 1.0e-9, max_evals: 30}
 slsqp: {ftol_rel: 1.0e-6, xtol_rel: 0.0, max_evals: 200}
 human_hand: {length_m: 0.19, breadth_m: 0.085}   # human model for frames that carry only glove angles
-continuity:             # temporal term of the warm-started solves: a frame's step <= |grad C| / (2 w)
-  weight: 0.05          # w [m^2/rad^2], from the eq.-1 gradient at the calibration poses' mirrored optima
-recovery:               # tracking-loss recovery
-  every_frames: 10      # a fresh solve (cold-start seeds, projected Newton) every 10 frames
-  margin_rel: 0.1       # taken when its eq.-1 cost is below 0.9 x the tracked one, in another basin
-  blend_s: 0.1          # smoothstep from the tracked to the fresh solution over 100 ms (<= 10 frames)
+continuity: null        # no temporal term
+recovery: null          # no periodic fresh solve
