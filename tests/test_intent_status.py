@@ -17,7 +17,6 @@ import pytest
 
 from respilot.factory import build_pipeline, build_retargeter
 from respilot.frames import HandFrame
-from respilot.hands.human import HumanHand
 from respilot.hands.robot import RobotHand
 from respilot.io.toggles import ScriptedToggles
 from respilot.optim.report import Status
@@ -27,22 +26,13 @@ from respilot.pipeline.intent import PinchIntent
 from respilot.transport.status import StatusMonitor, intent_change, intent_gaps, print_status
 from respilot.view.panels import intent_text
 
+from .test_pinch_intent import pinch_keypoints
+
 RATE_HZ = 100.0
 CLOSE = list(np.linspace(60.0, 5.0, 23))
 OPEN = list(np.linspace(5.0, 60.0, 23))
 GAPS_MM = CLOSE + [5.0] * 10 + OPEN + CLOSE + [5.0] * 20 + OPEN
 PRESS_S = (len(CLOSE) + 10 + len(OPEN) + len(CLOSE) + 10) / RATE_HZ  # in the middle of the second hold
-
-
-def _keypoints(index_gap_m: float) -> np.ndarray:
-    """An open model hand, the thumb tip ``index_gap_m`` beyond the index tip along the finger (a tip pinch), the
-    middle and ring tips far away (never engaged)."""
-    points = HumanHand().keypoints(np.zeros(20)).copy()
-    axis = points[8] - points[6]
-    points[4] = points[8] + index_gap_m * axis / np.linalg.norm(axis)
-    points[12] += (0.0, 0.0, 0.2)
-    points[16] += (0.0, 0.0, 0.2)
-    return points
 
 
 class _Source:
@@ -63,7 +53,7 @@ def _run(hand: RobotHand, *, intent: bool, recorder: object = None) -> tuple[Sta
         listeners.append(recorder.write_status)  # type: ignore[attr-defined]
     monitor = StatusMonitor(_Source(), listeners)
     pipeline = build_pipeline(build_retargeter("hkvm", hand), intent=PinchIntent.default() if intent else None)
-    frames = [HandFrame(k / RATE_HZ, None, _keypoints(1e-3 * gap)) for k, gap in enumerate(GAPS_MM)]
+    frames = [HandFrame(k / RATE_HZ, None, pinch_keypoints(1e-3 * gap)) for k, gap in enumerate(GAPS_MM)]
     sinks = [InMemorySink(), monitor] if recorder is None else [recorder, monitor]
     callbacks = [monitor.on_result] if recorder is None else [recorder, monitor.on_result]  # type: ignore[list-item]
     runner = LoopRunner(
@@ -199,7 +189,7 @@ def test_teleop_live_tells_the_pinch_on_the_terminal_over_zenoh_and_in_the_mcap(
 
     gaps = [60.0] * 10 + CLOSE + [5.0] * 20 + OPEN + [60.0] * 10
     recording = tmp_path / "pinch.npz"
-    np.savez(recording, t=np.arange(len(gaps)) / RATE_HZ, keypoints=np.array([_keypoints(1e-3 * g) for g in gaps]))
+    np.savez(recording, t=np.arange(len(gaps)) / RATE_HZ, keypoints=np.array([pinch_keypoints(1e-3 * g) for g in gaps]))
     endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
     code = (
         "import sys; from respilot.cli import main; "
@@ -244,7 +234,7 @@ PINCH_MM = CLOSE + [5.0] * 20  # closing to a held 5 mm pinch: engaged at about 
 def _feed_view(hand: RobotHand, live: Any, *, intent: bool, presses: tuple[float, ...] = ()) -> None:
     """A control loop on a simulated clock with the view as its callbacks and a sink, as teleop plugs it in."""
     pipeline = build_pipeline(build_retargeter("hkvm", hand), intent=PinchIntent.default() if intent else None)
-    frames = [HandFrame(k / RATE_HZ, None, _keypoints(1e-3 * gap)) for k, gap in enumerate(PINCH_MM)]
+    frames = [HandFrame(k / RATE_HZ, None, pinch_keypoints(1e-3 * gap)) for k, gap in enumerate(PINCH_MM)]
     runner = LoopRunner(
         Controller(hand),
         pipeline,

@@ -29,7 +29,7 @@ from respilot.pipeline.intent import FingerThresholds, PinchIntent, finger_width
 BAND = FingerThresholds(close_m=0.030, open_m=0.040)
 
 
-def _keypoints(index_gap_m: float) -> np.ndarray:
+def pinch_keypoints(index_gap_m: float) -> np.ndarray:
     """An open model hand with the thumb tip ``index_gap_m`` beyond the index tip along the finger (a tip pinch)
     and the middle and ring tips moved far away."""
     points = HumanHand().keypoints(np.zeros(20)).copy()
@@ -45,7 +45,7 @@ def _run(intent: PinchIntent, gaps_mm: Sequence[float], presses: dict[int, str] 
     engaged = []
     for k, gap in enumerate(gaps_mm):
         events = [ToggleEvent(0.01 * k, presses[k], "scripted")] if presses and k in presses else []
-        active, _ = intent.update(HandFrame(0.01 * k, None, _keypoints(1e-3 * gap)), events)
+        active, _ = intent.update(HandFrame(0.01 * k, None, pinch_keypoints(1e-3 * gap)), events)
         engaged.append("index" in active)
     return engaged
 
@@ -79,7 +79,7 @@ def test_hysteresis_engages_once_and_releases_once_without_chatter() -> None:
 
 def test_a_side_pinch_is_not_a_tip_pinch() -> None:
     intent = PinchIntent({"index": BAND})
-    points = _keypoints(0.05)
+    points = pinch_keypoints(0.05)
     points[4] = points[6] + (0.0, 0.0, 0.003)  # the thumb on the index's PIP joint: tip 20+ mm away, PIP 3 mm
     for k in range(5):
         assert intent.update(HandFrame(0.01 * k, None, points))[0] == frozenset()
@@ -128,7 +128,7 @@ def test_explicit_toggles_win_and_hold_the_constraint_open() -> None:
     intent.reset()
     engaged = _run(intent, [60.0] * 10, presses={2: "index", 7: "index"})  # a press engages an open hand
     assert engaged == [False] * 2 + [True] * 5 + [False] * 3
-    _, reason = intent.update(HandFrame(1.0, None, _keypoints(0.06)), [ToggleEvent(1.0, "index", "pedal")])
+    _, reason = intent.update(HandFrame(1.0, None, pinch_keypoints(0.06)), [ToggleEvent(1.0, "index", "pedal")])
     assert reason == "index: pedal 60 mm"
 
 
@@ -173,7 +173,7 @@ def test_a_fade_that_would_bring_links_together_is_moved_apart() -> None:
     lower, upper, q_d = np.full(2, -1.0), np.full(2, 1.0), np.zeros(2)
     intent.blend(q_d, q_d.copy(), lower, upper)  # unconstrained: q_c = q_d
     for k in range(3):
-        intent.update(HandFrame(0.01 * k, None, _keypoints(0.01)))  # engages: a change of R_c starts a fade
+        intent.update(HandFrame(0.01 * k, None, pinch_keypoints(0.01)))  # engages: a change of R_c starts a fade
     target = np.array([0.8, 0.0])
     assert intent.blend(q_d, target, lower, upper)[0] == pytest.approx(0.2)  # w = 1/4 of the way
 
