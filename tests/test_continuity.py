@@ -201,3 +201,26 @@ def test_continuity_evaluation_on_a_short_sweep(hand: RobotHand) -> None:
     assert 0.0 <= smooth["excess"]["median"] < 1e-3
     with pytest.raises(InvalidInputError, match="vector-matching"):
         evaluate_continuity([short], hand, ("ik",))
+
+
+def test_calibrations_do_not_depend_on_continuity_and_still_apply(hand: RobotHand) -> None:
+    """Labels are eq. 1's basins: a calibration fitted against the plain base labels the poses as one fitted against
+    the default base, and a residual fitted before the base had continuity applies to the default base."""
+    from respilot.calibration.fit import calibrate
+    from respilot.calibration.operator import SyntheticOperator
+    from respilot.config.learned import ResGPConfig
+    from respilot.factory import build_retargeter
+    from respilot.retarget.residual import ResidualRetargeter
+
+    library = load_pose_library(hand=hand)
+    samples = SyntheticOperator().calibrate(library)
+    default = load_config("resgp", expect=ResGPConfig)
+    plain = msgspec.structs.replace(default, base=load_config("hkvm_plain", expect=HKVMConfig))
+    fitted = {
+        name: calibrate(samples, hand, library, operator={"name": name}, settings=settings, direct_gp=False)
+        for name, settings in (("default", default), ("plain", plain))
+    }
+    np.testing.assert_array_equal(fitted["default"].base_q_rad, fitted["plain"].base_q_rad)
+    retargeter = build_retargeter("resgp", hand, calibration=fitted["plain"], preset="resgp")  # not refused
+    assert isinstance(retargeter, ResidualRetargeter)
+    assert retargeter.base.config.continuity == Continuity()  # type: ignore[attr-defined]

@@ -13,13 +13,12 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
-import msgspec
 import numpy as np
 from numpy.typing import NDArray
 
 from respilot.calibration.recording import CalibrationSample
 from respilot.config.learned import BaseConfig
-from respilot.config.vector_matching import DexPilotConfig, HKVMConfig
+from respilot.config.vector_matching import DexPilotConfig, HKVMConfig, without_continuity
 from respilot.frames import INDEX_MCP, MIDDLE_MCP, RING_MCP, HandFrame
 from respilot.glove import N_GLOVE_ANGLES
 from respilot.hands.human import HumanHand
@@ -79,9 +78,7 @@ def _reach(base: Retargeter, sample: CalibrationSample, start: NDArray[np.float6
 def labelling_base(config: BaseConfig, hand: RobotHand) -> Retargeter:
     """The base that labels the poses: ``config``'s, with a vector-matching base's continuity and recovery off
     (labels are the basins of eq. 1 as written; the run-time base keeps to them through the anchors)."""
-    if isinstance(config, (HKVMConfig, DexPilotConfig)):
-        config = msgspec.structs.replace(config, continuity=None, recovery=None)
-    return build_base(config, hand)
+    return build_base(without_continuity(config) if isinstance(config, (HKVMConfig, DexPilotConfig)) else config, hand)
 
 
 def base_labels(samples: tuple[CalibrationSample, ...], base: Retargeter, mode: str = "reached") -> BaseLabels:

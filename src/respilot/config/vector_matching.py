@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import TypeVar
+
 import msgspec
 
 from respilot.config.schema import (
@@ -117,6 +119,9 @@ class VectorMatchingConfig(MethodConfig, frozen=True, kw_only=True):
                 raise ValueError(f"keypoint vector {origin} -> {target} has the same origin and target")
 
 
+_VectorMatching = TypeVar("_VectorMatching", bound=VectorMatchingConfig)
+
+
 class HKVMConfig(VectorMatchingConfig, tag="hkvm", frozen=True, kw_only=True):
     """HKVM (paper eq. 1): ``sum_i ||r_i(q) - beta h_i||^2 + gamma ||q||^2`` (presets ``hkvm``, ``hkvm_plain``,
     ``hkvm_paper``).
@@ -130,7 +135,7 @@ class HKVMConfig(VectorMatchingConfig, tag="hkvm", frozen=True, kw_only=True):
     recovery: Recovery | None = Recovery()
 
 
-def without_continuity(config: VectorMatchingConfig) -> VectorMatchingConfig:
+def without_continuity(config: _VectorMatching) -> _VectorMatching:
     """``config`` with continuity and recovery off: eq. 1 as written, whose basins a calibration's labels
     describe (the labels, and whether two settings label alike, do not depend on these two run-time settings)."""
     return msgspec.structs.replace(config, continuity=None, recovery=None)
