@@ -23,7 +23,7 @@ from respilot.optim.report import Status
 from respilot.pipeline import Controller, FanOutSink, InMemorySink, LoopRunner, RecordedFrames
 from respilot.pipeline.controller import Command
 from respilot.pipeline.intent import PinchIntent
-from respilot.transport.status import StatusMonitor, intent_change, intent_gaps, print_status
+from respilot.transport.status import StatusMonitor, intent_change, print_status
 from respilot.view.panels import intent_text
 
 from .test_pinch_intent import pinch_keypoints
@@ -134,7 +134,7 @@ def test_repeats_tell_each_told_finger_again() -> None:
 
     class Result:
         intent_states = (("index", "intent"), ("middle", "held_open"), ("ring", "free"))
-        intent = "index: intent 12 mm, middle: held_open 25 mm"
+        intent_gaps_m = (("index", 0.012), ("middle", 0.025), ("ring", 0.09))
 
     monitor.on_result(Result())
     monitor.on_result(Result())  # no change: nothing new
@@ -149,13 +149,13 @@ def test_repeats_tell_each_told_finger_again() -> None:
 
 
 def test_the_texts_of_each_state() -> None:
-    assert intent_gaps("index: intent 12 mm, middle: held_open 25 mm") == {"index": "12 mm", "middle": "25 mm"}
-    assert intent_change("index", "intent", "index: intent 12 mm") == ("index engaged", "intent 12 mm")
-    assert intent_change("ring", "pedal", "ring: pedal 40 mm") == ("ring engaged", "pedal 40 mm")
-    assert intent_change("middle", "held_open", "") == ("middle held open", "pedal")
-    assert intent_change("index", "free", "middle: pedal 3 mm") == ("index released", "")
+    assert intent_change("index", "intent", 0.012) == ("index engaged", "intent 12 mm")
+    assert intent_change("ring", "pedal", 0.040) == ("ring engaged", "pedal 40 mm")
+    assert intent_change("middle", "held_open") == ("middle held open", "pedal")
+    assert intent_change("index", "free", 0.003) == ("index released", "")
     states = (("index", "intent"), ("middle", "free"), ("ring", "held_open"))
-    text = intent_text(states, "index: intent 12 mm, ring: held_open 45 mm")
+    gaps = (("index", 0.012), ("middle", 0.07), ("ring", 0.045))
+    text = intent_text(states, "index: intent 12 mm, ring: held_open 45 mm", gaps)
     assert text.splitlines()[:3] == [
         "- index: **engaged by intent** (orange), 12 mm",
         "- middle: free",

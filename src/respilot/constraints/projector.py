@@ -131,7 +131,8 @@ class ConstraintProjector:
         warm: NDArray[np.float64] | None,
     ) -> ConstraintResult:
         """The self-collision stage after the fingertip constraints: ``result`` as it is when every checked pair
-        is clear; else the separated configuration, unless that broke a fingertip constraint the tip solve met."""
+        is clear; else the separated configuration (``infeasible`` when keeping the links apart broke a fingertip
+        constraint the tip solve met), or ``result`` when the stage found no clear configuration either."""
         assert self.separation is not None
         budget = self.config.time_budget_ms
         deadline = None if budget is None else start + budget * 1e-3
@@ -139,33 +140,31 @@ class ConstraintProjector:
         if separated is None:
             return result
         q, n_pairs = separated
-        residual = _worst(self.residuals(q, fingers)) if fingers else 0.0
         n_evals = result.n_evals + self.separation.last_evals
+        kept, residual, off = "", 0.0, False
         if not np.isfinite(q).all():
-            message = "self-collision stage: no finite configuration; tip solve kept"
-            return result._replace(
-                n_evals=n_evals, time_ms=_ms(start), message=result.message or message, separated_pairs=n_pairs
-            )
-        if residual > self.config.tolerance_m >= result.residual_m:
-            if self.separation.any_close(q, fingers):  # neither clear nor on the constraints: the tips as asked
-                message = "self-collision stage: no clear configuration keeps the fingertip constraints; tip solve kept"
-                return result._replace(
-                    n_evals=n_evals, time_ms=_ms(start), message=result.message or message, separated_pairs=n_pairs
-                )
-            # Clear only off the constraints: the links kept apart win over the fingertip distance.
+            kept = "no finite configuration"
+        else:
+            residual = _worst(self.residuals(q, fingers)) if fingers else 0.0
+            off = residual > self.config.tolerance_m >= result.residual_m  # it broke a constraint the tip solve met
+            if off and self.separation.any_close(q, fingers):  # neither clear nor on the constraints: the tips as asked
+                kept = "no clear configuration keeps the fingertip constraints"
+        if kept:
+            message = result.message or f"self-collision stage: {kept}; tip solve kept"
+            return result._replace(n_evals=n_evals, time_ms=_ms(start), message=message, separated_pairs=n_pairs)
+        status, message = result.status, result.message
+        if off:  # clear only off the constraints: the links kept apart win over the fingertip distance
+            status = Status.INFEASIBLE
             message = f"self-collision stage: links kept apart, fingertip constraints off by up to {1e3 * residual:.1f} mm"
-            return result._replace(
-                q=q,
-                status=Status.INFEASIBLE,
-                cost=_squared(q - q_d),
-                residual_m=residual,
-                n_evals=n_evals,
-                time_ms=_ms(start),
-                message=message,
-                separated_pairs=n_pairs,
-            )
         return result._replace(
-            q=q, cost=_squared(q - q_d), residual_m=residual, n_evals=n_evals, time_ms=_ms(start), separated_pairs=n_pairs
+            q=q,
+            status=status,
+            cost=_squared(q - q_d),
+            residual_m=residual,
+            n_evals=n_evals,
+            time_ms=_ms(start),
+            message=message,
+            separated_pairs=n_pairs,
         )
 
     def _solve_tips(

@@ -59,6 +59,8 @@ class PipelineResult(NamedTuple):
         intent: with a pinch-intent stage, why R_c is what it is (``index: intent 12 mm``); else empty.
         intent_states: with a pinch-intent stage, (finger, state) after this frame, the state ``free``, ``intent``,
             ``pedal`` or ``held_open`` (:meth:`respilot.pipeline.intent.PinchIntent.states`); else empty.
+        intent_gaps_m: with a pinch-intent stage, (finger, the operator's thumb-to-fingertip distance [m]) in this
+            frame (:meth:`respilot.pipeline.intent.PinchIntent.gaps_m`); else empty.
     """
 
     q_c: NDArray[np.float64]
@@ -72,6 +74,7 @@ class PipelineResult(NamedTuple):
     q_d: NDArray[np.float64]
     intent: str = ""
     intent_states: tuple[tuple[str, str], ...] = ()
+    intent_gaps_m: tuple[tuple[str, float], ...] = ()
 
 
 _OK = (Status.CONVERGED, Status.ROUNDOFF)
@@ -171,6 +174,7 @@ class Pipeline:
             total_ms=(end - start) * 1e3,
         )
         states = tuple(self.intent.states().items()) if self.intent is not None else ()
+        gaps = tuple(self.intent.gaps_m().items()) if self.intent is not None else ()
         return PipelineResult(
-            q_c.copy(), status, message, constrained, applied, timings, frame.timestamp_s, residual_m, q_d, why, states
+            q_c.copy(), status, message, constrained, applied, timings, frame.timestamp_s, residual_m, q_d, why, states, gaps
         )

@@ -189,6 +189,10 @@ class PinchIntent:
         """Each finger's state (``free``, ``intent``, ``pedal``, ``held_open``)."""
         return {f: s.state for f, s in self._fingers.items()}
 
+    def gaps_m(self) -> dict[str, float]:
+        """Each finger's thumb-to-fingertip distance in the last frame [m] (fingers not measured yet left out)."""
+        return {f: s.gap_m for f, s in self._fingers.items() if s.time_s is not None}
+
     def update(self, frame: HandFrame, events: Iterable[ToggleEvent] = ()) -> tuple[frozenset[str], str]:
         """R_c after ``frame`` and this frame's explicit ``events``, and the reason (``index: intent 12 mm``, ...)."""
         gaps, shape = self._measure(frame)

@@ -20,22 +20,19 @@ every listener given (a :class:`~respilot.transport.sinks.ZenohStatusPublisher`,
 
 from __future__ import annotations
 
-import re
 import time
 from collections.abc import Callable, Sequence
 from typing import Any
 
 from respilot.pipeline.controller import Command
 
-__all__ = ["INTENT_COMPONENT", "StatusListener", "StatusMonitor", "intent_change", "intent_gaps", "print_status"]
+__all__ = ["INTENT_COMPONENT", "StatusListener", "StatusMonitor", "intent_change", "print_status"]
 
 StatusListener = Callable[[str, str, str], None]
 """Called with ``(component, status, message)`` on each change."""
 
 INTENT_COMPONENT = "intent"
 """The component of the pinch intent's engagement and release."""
-
-_REASON = re.compile(r"(\w+): (\w+) (\S+ mm)")  # one finger of PinchIntent's reason: "index: intent 12 mm"
 
 
 def print_status(stream: Any = None) -> StatusListener:
@@ -50,17 +47,10 @@ def print_status(stream: Any = None) -> StatusListener:
     return listener
 
 
-def intent_gaps(reason: str) -> dict[str, str]:
-    """Each finger's thumb-tip gap (``"12 mm"``) in a pipeline result's pinch-intent reason
-    (``"index: intent 12 mm, middle: held_open 25 mm"``); fingers the reason leaves out (free ones) are missing."""
-    return {match[1]: match[3] for match in _REASON.finditer(reason)}
-
-
-def intent_change(finger: str, state: str, reason: str = "") -> tuple[str, str]:
+def intent_change(finger: str, state: str, gap_m: float | None = None) -> tuple[str, str]:
     """The ``(status, message)`` told when ``finger``'s pinch-intent state becomes ``state`` (``free``, ``intent``,
-    ``pedal``, ``held_open``); ``reason`` is the result's intent reason, where the tip gap is read from."""
-    gaps = intent_gaps(reason)
-    gap = f" {gaps[finger]}" if finger in gaps else ""
+    ``pedal``, ``held_open``), with the operator's thumb-to-fingertip distance ``gap_m`` [m] when known."""
+    gap = "" if gap_m is None else f" {1e3 * gap_m:.0f} mm"
     if state == "intent":
         return f"{finger} engaged", f"intent{gap}"
     if state == "pedal":
@@ -145,17 +135,17 @@ class StatusMonitor:
 
     def on_result(self, result: Any) -> None:
         """Report each finger whose pinch-intent state changed with this pipeline result (its ``intent_states``
-        and ``intent`` reason; a result without them, no intent stage, reports nothing). Every finger starts free:
+        and ``intent_gaps_m``; a result without them, no intent stage, reports nothing). Every finger starts free:
         one that stays free is never told."""
         states = getattr(result, "intent_states", ())
         if not states:
             return
-        reason = str(getattr(result, "intent", ""))
+        gaps = dict(getattr(result, "intent_gaps_m", ()))
         for finger, state in states:
             if self._intent.get(finger, "free") == state:
                 continue
             self._intent[finger] = state
-            self._report(f"{INTENT_COMPONENT}:{finger}", INTENT_COMPONENT, *intent_change(finger, state, reason))
+            self._report(f"{INTENT_COMPONENT}:{finger}", INTENT_COMPONENT, *intent_change(finger, state, gaps.get(finger)))
 
     def write(self, command: Command) -> None:
         self.check_source()

@@ -295,6 +295,7 @@ class LiveView:
         elif command is not None:
             constrained = command.constrained
         states = () if result is None else result.intent_states
+        gaps = () if result is None else result.intent_gaps_m
         scene = self.scene
         with self.server.atomic():
             keypoints = None if frame is None else frame.keypoints_palm_m
@@ -314,7 +315,7 @@ class LiveView:
             reason = "" if result is None else result.intent
             if self._changed("intent", (states, reason)):
                 self._intent_folder.visible = bool(states)
-                self._intent.content = intent_text(states, reason) if states else ""
+                self._intent.content = intent_text(states, reason, gaps) if states else ""
             q = calibration.robot_q_rad if calibration is not None else (command.q if command is not None else None)
             if q is None and result is not None:
                 q = result.q_c

@@ -6,7 +6,6 @@ functions of them, so what the page says can be checked without a browser.
 
 from __future__ import annotations
 
-import re
 from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
@@ -29,7 +28,6 @@ INTENT_LABELS = {
 """How the intent panel names each pinch-intent state."""
 
 _BY = {"intent": " by intent", "pedal": " by the pedal"}
-_GAP = re.compile(r"(\w+): (\w+) (\S+ mm)")  # one finger of PinchIntent's reason: "index: intent 12 mm"
 
 
 def constraints_text(geometry: HandGeometry, constrained: frozenset[str], intent_states: Sequence[tuple[str, str]] = ()) -> str:
@@ -45,13 +43,14 @@ def constraints_text(geometry: HandGeometry, constrained: frozenset[str], intent
     return "\n".join(rows) if constrained else "none: every finger free\n\n" + "\n".join(rows)
 
 
-def intent_text(intent_states: Sequence[tuple[str, str]], reason: str) -> str:
-    """The pinch intent panel: each finger's state with its thumb-tip gap when the reason has it, then the reason."""
+def intent_text(intent_states: Sequence[tuple[str, str]], reason: str, gaps_m: Sequence[tuple[str, float]] = ()) -> str:
+    """The pinch intent panel: each finger's state, with its thumb-tip gap when it is not free, then the reason."""
     if not intent_states:
         return "no pinch-intent stage (method without intent)"
-    gaps = {match[1]: match[3] for match in _GAP.finditer(reason)}  # as transport.status.intent_gaps (no net extra here)
+    gaps = dict(gaps_m)
     rows = [
-        f"- {finger}: {INTENT_LABELS.get(state, state)}" + (f", {gaps[finger]}" if finger in gaps else "")
+        f"- {finger}: {INTENT_LABELS.get(state, state)}"
+        + (f", {1e3 * gaps[finger]:.0f} mm" if finger in gaps and state != "free" else "")
         for finger, state in intent_states
     ]
     why = f"reason: `{reason}`" if reason else "reason: every finger free"
