@@ -168,38 +168,73 @@ def test_intent_engages_one_finger_at_a_time_and_follows_a_change_of_finger() ->
         PinchIntent({"index": BAND}, max_intent=0)
 
 
-def test_a_fade_that_would_bring_links_together_is_moved_apart() -> None:
+def test_with_more_fingers_a_finger_about_as_near_joins_and_a_hovering_one_does_not() -> None:
+    grasp = PinchIntent({"index": BAND, "middle": BAND}, max_intent=3)
+    for k in range(3):  # both tips 15-18 mm from the thumb: a tripod round something small
+        engaged, _ = grasp.update(HandFrame(0.01 * k, None, _two_fingers(0.015, 0.018)))
+    assert engaged == {"index", "middle"} and grasp.engaged_order() == ("index", "middle")
+    # the first pinches at d, the joined finger is held touching the thumb's tip; both from where the robot tips are
+    ramp = [grasp.hold_distances_m(0.010, {"index": 0.024, "middle": 0.024}, {"index": 0.05, "middle": 0.06}) for _ in range(5)]
+    assert ramp[0] == pytest.approx({"index": 0.040, "middle": 0.051})  # a quarter of the way
+    assert ramp[3] == ramp[4] == pytest.approx({"index": 0.010, "middle": 0.024})  # there after four frames
+    hover = PinchIntent({"index": BAND, "middle": BAND}, max_intent=3)
+    for k in range(3):  # the index pinches at 10 mm, the middle hovers at 28 mm (below its close threshold)
+        engaged, _ = hover.update(HandFrame(0.01 * k, None, _two_fingers(0.010, 0.028)))
+    assert engaged == {"index"} and hover.hold_distances_m(0.010, {"index": 0.024}, {"index": 0.010}) == {"index": 0.010}
+    for k in range(3, 6):  # the index opens past its open threshold: the middle, pinching now, is the first
+        engaged, _ = hover.update(HandFrame(0.01 * k, None, _two_fingers(0.045, 0.012)))
+    assert engaged == {"middle"} and hover.engaged_order() == ("middle",)
+
+
+def test_a_grasp_pipeline_holds_the_joined_finger_beside_the_pinch(allegro: RobotHand) -> None:
+    from respilot.constraints import ConstraintConfig
+    from respilot.hands.collision import SelfCollisionModel
+
+    intent = PinchIntent({"index": BAND, "middle": BAND}, max_intent=3)
+    config = ConstraintConfig(self_collision_margin_m=0.001)
+    pipeline = build_pipeline(build_retargeter("hkvm", allegro), constraint=config, intent=intent)
+    results = [pipeline.compute_desired_q(HandFrame(0.01 * k, None, _two_fingers(0.015, 0.018))) for k in range(10)]
+    assert results[-1].constrained == {"index", "middle"}
+    tips = allegro.keypoint_positions(results[-1].q_c)[[allegro.fingertips[f] for f in ("thumb", "index", "middle")]]
+    np.testing.assert_allclose(np.linalg.norm(tips[1:] - tips[0], axis=1), [0.010, 0.024], atol=1e-4)
+    assert SelfCollisionModel(allegro).contacts(results[-1].q_c, results[-1].constrained) == []
+    steps = np.abs(np.diff(np.stack([r.q_c for r in results]), axis=0)).max(axis=1)
+    assert steps.max() < 0.5  # engaged together, faded in
+
+
+def test_a_release_fades_and_a_faded_configuration_in_the_way_is_moved_apart() -> None:
     intent = PinchIntent({"index": BAND}, blend_frames=4)
     lower, upper, q_d = np.full(2, -1.0), np.full(2, 1.0), np.zeros(2)
-    intent.blend(q_d, q_d.copy(), lower, upper)  # unconstrained: q_c = q_d
+    target = np.array([0.8, 0.0])  # the projection's answer while the index is engaged
     for k in range(3):
-        intent.update(HandFrame(0.01 * k, None, pinch_keypoints(0.01)))  # engages: a change of R_c starts a fade
-    target = np.array([0.8, 0.0])
-    assert intent.blend(q_d, target, lower, upper)[0] == pytest.approx(0.2)  # w = 1/4 of the way
+        intent.update(HandFrame(0.01 * k, None, pinch_keypoints(0.01)))
+        np.testing.assert_array_equal(intent.fade.apply(q_d, target, lower, upper), target)  # engaging: no joint-space fade
+    intent.update(HandFrame(0.03, None, pinch_keypoints(0.06)))  # opened past the open threshold: released
 
     def clear(q: np.ndarray) -> np.ndarray:  # a 'link' in the way: q[1] >= 0.1 while 0.3 < q[0] < 0.7
         return np.array([q[0], max(q[1], 0.1)]) if 0.3 < q[0] < 0.7 else q
 
-    path = [intent.blend(q_d, target, lower, upper, clear) for _ in range(3)]
-    np.testing.assert_allclose(path[0], [0.4, 0.1])  # a third of the rest of the way, moved apart
-    np.testing.assert_allclose(path[1], [0.6, 0.1])  # half the rest from there (0.05 up: still in the way, moved) ...
-    np.testing.assert_allclose(path[2], target)  # ... and the fade ends at q_c on time
-    assert max(np.abs(np.diff(np.stack(path), axis=0)).max(axis=1)) <= 0.2 + 1e-12  # no step beyond the fade's own
+    path = [intent.fade.apply(q_d, q_d.copy(), lower, upper, clear) for _ in range(4)]
+    np.testing.assert_allclose(path[0], [0.6, 0.1])  # a quarter of the way back to q_c = q_d, moved apart
+    np.testing.assert_allclose(path[1], [0.4, 0.1])  # a third of the rest from there, still in the way: moved
+    np.testing.assert_allclose(path[2], [0.2, 0.05])  # half the rest, clear
+    np.testing.assert_allclose(path[3], q_d)  # ... and the fade ends at q_c on time
+    assert max(np.abs(np.diff(np.stack([target, *path]), axis=0)).max(axis=1)) <= 0.2 + 1e-12  # no step beyond the fade's
 
 
 def test_the_end_of_a_detour_fades_out_and_waits_beside_the_obstacle() -> None:
     intent = PinchIntent({"index": BAND}, blend_frames=4)
     lower, upper, q_d = np.full(2, -1.0), np.full(2, 1.0), np.zeros(2)
     held = np.array([0.4, 0.0])  # the projection held a finger aside (a detour) ...
-    np.testing.assert_array_equal(intent.blend(q_d, held, lower, upper, detour=True), held)
-    np.testing.assert_allclose(intent.blend(q_d, q_d, lower, upper), [0.3, 0.0])  # ... and let go: a quarter back
+    np.testing.assert_array_equal(intent.fade.apply(q_d, held, lower, upper, detour=True), held)
+    np.testing.assert_allclose(intent.fade.apply(q_d, q_d, lower, upper), [0.3, 0.0])  # ... and let go: a quarter back
 
     def clear(q: np.ndarray) -> np.ndarray:  # the straight way back is blocked below 0.25 for three more frames
         blocked[0] -= 1
         return np.array([max(q[0], 0.25), 0.0]) if blocked[0] >= 0 else q
 
     blocked = [3]
-    path = [intent.blend(q_d, q_d, lower, upper, clear) for _ in range(7)]
+    path = [intent.fade.apply(q_d, q_d, lower, upper, clear) for _ in range(7)]
     x = [float(q[0]) for q in path]
     assert x[:3] == pytest.approx([0.25, 0.25, 0.25])  # waits beside the obstacle without counting down ...
     assert x[3] == pytest.approx(0.25 * 2 / 3) and x[4] == pytest.approx(0.25 / 3) and x[5] == 0.0  # ... then fades on
@@ -269,6 +304,17 @@ def test_resgp_intent_end_to_end(allegro: RobotHand, calibration: Calibration) -
     assert "index" in result.constrained and "index: intent" in result.intent
 
 
+def test_resgp_grasp_is_resgp_intent_with_two_fingers(calibration: Calibration) -> None:
+    from respilot.factory import constraint_for, retargeting_method
+
+    grasp, single = intent_for("resgp_grasp", calibration), intent_for("resgp_intent", calibration)
+    assert grasp is not None and single is not None
+    assert (grasp.max_intent, single.max_intent) == (2, 1) and grasp.thresholds == single.thresholds
+    assert constraint_for("resgp_grasp") == constraint_for("resgp_intent")  # the same self-collision stage
+    assert retargeting_method("resgp_grasp") == "resgp"
+    assert PinchIntent.default(max_intent=2).max_intent == 2  # without a calibration too
+
+
 def test_the_fidelity_command_accepts_resgp_intent() -> None:
     import argparse
 
@@ -276,8 +322,8 @@ def test_the_fidelity_command_accepts_resgp_intent() -> None:
 
     parser = argparse.ArgumentParser()
     register_fidelity(parser.add_subparsers())
-    args = parser.parse_args(["fidelity", "--methods", "hkvm", "resgp", "resgp_intent", "--out", "unused"])
-    assert args.methods == ["hkvm", "resgp", "resgp_intent"]
+    args = parser.parse_args(["fidelity", "--methods", "hkvm", "resgp", "resgp_intent", "resgp_grasp", "--out", "unused"])
+    assert args.methods == ["hkvm", "resgp", "resgp_intent", "resgp_grasp"]
 
 
 def test_teleop_from_a_recording_tells_the_intent(

@@ -226,3 +226,26 @@ def test_a_collision_is_resolved_the_way_it_was_last_frame(hand: RobotHand) -> N
     settled = answers[-1]
     # where it settled is as good a way out as the stateless one (the same problem, another local optimum)
     assert float((settled - q_d) @ (settled - q_d)) <= 1.5 * float((stateless - q_d) @ (stateless - q_d))
+
+
+def test_a_finger_that_joins_a_pinch_is_held_where_its_tip_touches_the_thumbs(
+    hand: RobotHand, safe: ConstraintProjector, plain: ConstraintProjector
+) -> None:
+    # Index and middle both constrained: at d = 1 cm each their tips have no room beside each other.
+    q_d = configuration(hand, index=[0.0, 0.9, 0.6, 0.4], middle=[0.0, 0.9, 0.6, 0.4], thumb=[1.2, 0.6, 0.3, 0.6])
+    assert safe.grasp_distances_m == {"index": 0.024, "middle": 0.024, "ring": 0.024}  # two 12 mm fingertip spheres
+    assert plain.grasp_distances_m == {}  # the paper's projection: every finger at d, tips overlapping as they may
+    both = ("index", "middle")
+    crowded = safe.solve(q_d, both)
+    assert "no clear configuration keeps the fingertip constraints" in crowded.message
+    assert closest_pair(safe, crowded.q, both)[0] < -0.005  # the links interpenetrate: the tip solve is kept
+    joined = safe.solve(q_d, both, distances_m={"middle": safe.grasp_distances_m["middle"]})
+    assert joined.status is Status.CONVERGED and joined.residual_m <= TOLERANCE_M
+    tips = hand.keypoint_positions(joined.q)[[hand.fingertips[f] for f in ("thumb", *both)]]
+    gaps = np.linalg.norm(tips[1:] - tips[0], axis=1)
+    np.testing.assert_allclose(gaps, [0.010, 0.024], atol=TOLERANCE_M)  # the pinch at d, the joined finger touching
+    assert closest_pair(safe, joined.q, both)[0] >= -TOLERANCE_M  # and every checked pair clear
+    np.testing.assert_allclose(safe.residuals(joined.q, both, {"middle": 0.024}), 0.0, atol=TOLERANCE_M)
+    assert safe.residuals(joined.q, both)[1] == pytest.approx(0.014, abs=TOLERANCE_M)  # against d: 14 mm beyond it
+    with pytest.raises(InvalidInputError, match="middle"):
+        safe.solve(q_d, both, distances_m={"middle": -0.01})

@@ -1,13 +1,12 @@
 """The simulated tasks with pinch intent in place of the scripts' pedal presses (method ``resgp_intent``).
 
-Three cheap tasks (Rot H, Card, Pivot) run with Res-GP and the script's pedal presses (``resgp``) and with
-Res-GP plus pinch intent and no pedal (``resgp_intent``), both measured here: the intent pipeline is built
-from the task calibration, no pedal press reaches it, it plays the same scripted hand, and it scores at
-least what the pedal run scores. What the issue asks and the scripts do not give yet is marked as an
-expected failure (strict, so the marker has to go when it starts to hold): the intent engaging every
-finger the script presses (Rot H: its ring tip stays 31 mm from the thumb, the close threshold is 28.9 mm;
-Pivot: the script holds three constraints at once, the intent engages one finger at a time). See
-docs/simulation.md, "Pinch intent in place of pedals".
+Four cheap tasks (Rot H, Wrench, Card, Pivot) run with Res-GP and the script's pedal presses (``resgp``) and with
+Res-GP plus pinch intent and no pedal (``resgp_intent``), both measured here: the intent pipeline is built from
+the task calibration, no pedal press reaches it, it plays the same scripted hand, and it scores at least what the
+pedal run scores. Where the intent does not engage every finger the script presses, the test names why (Rot H:
+its ring tip stays 31 mm from the thumb, the close threshold is 28.9 mm; Pivot: the script holds three
+constraints at once, the intent engages one finger at a time) and fails once that changes, so the docs are
+updated with it. See docs/simulation.md, "Pinch intent in place of pedals".
 """
 
 from __future__ import annotations
@@ -29,7 +28,7 @@ from respilot.sim.record import load_sim_record
 from respilot.sim.run import TaskRun, has_intent, run_task, task_calibration, task_pipeline
 from respilot.sim.tasks import get_task
 
-TASKS = ("rot_h", "card", "pivot")
+TASKS = ("rot_h", "wrench", "card", "pivot")
 """Cheap tasks (about 10-30 s of wall time for both runs each on one core)."""
 
 NOT_ENGAGED = {

@@ -73,11 +73,12 @@ def intent_for(method: str, calibration: Calibration | str | Path | None, hand: 
     (:meth:`PinchIntent.from_samples`, with the calibration settings' human model), or the documented defaults without one."""
     if method not in INTENT_METHODS:
         return None
+    fingers = PIPELINE_METHODS[method].intent_fingers
     if calibration is None:
-        return PinchIntent.default()
+        return PinchIntent.default(max_intent=fingers)
     if not isinstance(calibration, Calibration):
         calibration = load_calibration(calibration, hand=hand)
-    return PinchIntent.from_samples(calibration.samples, human_hand_of(calibration.settings))
+    return PinchIntent.from_samples(calibration.samples, human_hand_of(calibration.settings), max_intent=fingers)
 
 
 def constraint_for(method: str, distance_m: float = 0.01) -> ConstraintConfig:

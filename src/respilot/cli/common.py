@@ -34,7 +34,7 @@ def say(text: str) -> None:
     print(text, file=sys.stderr, flush=True)
 
 
-CALIBRATED_METHODS = ("joint", "nn", "gp", "resnn", "resgp", "resgp_intent")
+CALIBRATED_METHODS = ("joint", "nn", "gp", "resnn", "resgp", "resgp_intent", "resgp_grasp")
 
 
 def check_calibration_use(method: str, calibration: object) -> None:

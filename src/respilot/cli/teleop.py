@@ -150,7 +150,7 @@ def run(args: argparse.Namespace) -> int:
         get_task(args.sim)  # an unknown task is named before anything is built
     calibration = load_calibration(args.calibration, hand=hand) if args.calibration else None
     scripted = args.sim and args.recording is None and not live
-    if scripted and calibration is None and method in ("resgp", "resgp_intent", "joint", "gp", "nn", "resnn"):
+    if scripted and calibration is None and method in ("resgp", *INTENT_METHODS, "joint", "gp", "nn", "resnn"):
         from respilot.sim.run import task_calibration
 
         print("calibrating the task scripts' synthetic operator (a few seconds) ...", file=sys.stderr, flush=True)
@@ -283,7 +283,8 @@ def register(commands: argparse._SubParsersAction) -> None:  # type: ignore[type
     teleop.add_argument(
         "--method",
         choices=(*METHODS, *INTENT_METHODS),
-        help="method (default: resgp with --calibration, else hkvm; resgp_intent: Res-GP with pinch intent)",
+        help="method (default: resgp with --calibration, else hkvm; resgp_intent: Res-GP with pinch intent; "
+        "resgp_grasp: the same, up to three fingers at once)",
     )
     teleop.add_argument("--preset", help="settings instead of the method's shipped preset (a name or a YAML file)")
     teleop.add_argument("--calibration", type=Path, help="operator calibration file (for joint and the learned methods)")

@@ -24,18 +24,23 @@ class PipelineMethod(NamedTuple):
         retargeting: the retargeting method (``resgp``).
         intent: the pinch-intent stage engages the fingertip constraints (:mod:`respilot.pipeline.intent`).
         self_collision_margin_m: the projection's self-collision stage and its clearance [m] (None: off).
+        intent_fingers: the most fingers the pinch intent engages at once (``PinchIntent.max_intent``).
     """
 
     retargeting: str
     intent: bool = False
     self_collision_margin_m: float | None = None
+    intent_fingers: int = 1
 
 
 PIPELINE_METHODS: dict[str, PipelineMethod] = {
     "resgp_intent": PipelineMethod("resgp", intent=True, self_collision_margin_m=SELF_COLLISION_MARGIN_M),
+    "resgp_grasp": PipelineMethod("resgp", intent=True, self_collision_margin_m=SELF_COLLISION_MARGIN_M, intent_fingers=2),
 }
 """Method name -> what it runs. ``resgp_intent``: Res-GP (its HKVM base with continuity and recovery), pinch
-intent in place of pedals, and self-collision avoidance in the projection."""
+intent in place of pedals (one finger at a time), and self-collision avoidance in the projection.
+``resgp_grasp``: the same with up to three fingers by intent (tripod and quadpod grasps: a finger about as near
+the thumb as the engaged one joins it, held where its fingertip sphere touches the thumb's)."""
 
 INTENT_METHODS: dict[str, str] = {name: method.retargeting for name, method in PIPELINE_METHODS.items() if method.intent}
 """Method name -> its retargeting method, for the methods run with the pinch-intent stage."""

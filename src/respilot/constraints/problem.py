@@ -50,7 +50,8 @@ class Problem:
         n, m = self.index.size, len(fingers)
         self.lower = hand.lower_rad[self.index].copy()
         self.upper = hand.upper_rad[self.index].copy()
-        self.distance = config.held_distance_m  # d from above: solved distances are never below d
+        self._band_m = config.feasible_m
+        self.distance = np.full(m, config.held_distance_m)  # d from above: solved distances are never below d
         self.x_d = np.zeros(n)
         self.values = np.zeros(m)
         self.gradients = np.zeros((m, n))
@@ -82,6 +83,11 @@ class Problem:
         self.closest.set_ftol_abs(1e-24)
         self.closest.set_xtol_rel(1e-10)
 
+    def hold(self, distances_m: NDArray[np.float64]) -> None:
+        """Each constrained finger's fingertip-to-thumb-tip distance d_i [m] for the next solves (``fingers`` order),
+        held from above like d."""
+        self.distance[:] = distances_m + self._band_m
+
     def _optimiser(self, max_evals: int) -> nlopt.opt:
         opt = nlopt.opt(nlopt.LD_SLSQP, self.index.size)
         opt.set_exceptions_enabled(False)  # round-off and the like end the solve; the best point is kept
@@ -92,7 +98,7 @@ class Problem:
 
     # ----------------------------------------------------------------------------- evaluations
     def evaluate(self, x: NDArray[np.float64]) -> None:
-        """Constraint values ||tip_i - tip_t|| - d and their gradients at x, into the buffers.
+        """Constraint values ||tip_i - tip_t|| - d_i and their gradients at x, into the buffers.
 
         d||p_i - p_t|| / dq = u^T (J_i - J_t) with u the unit vector from the thumb tip to tip i.
         """

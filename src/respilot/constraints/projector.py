@@ -12,12 +12,16 @@ q_c; one optimiser is built per set of constrained fingers and reused. When the 
 reached (joint limits, a d longer than the fingers), the closest feasible configuration is returned
 with status INFEASIBLE. Tip keypoints are the fingertip sphere centres (radius 12 mm on the Allegro),
 so d = 1 cm squeezes the two fingertips into each other, as the paper does to keep a firm pinch.
+
+Beyond the paper, each constrained finger may be held at its own distance (``project(..., distances_m=...)``): the
+pinch intent ramps an engaging finger's distance from its current gap to d, and holds a finger that joins a pinch
+at :attr:`ConstraintProjector.grasp_distances_m` (its fingertip sphere touching the thumb's).
 """
 
 from __future__ import annotations
 
 import time
-from collections.abc import Collection
+from collections.abc import Collection, Mapping
 
 import numpy as np
 from numpy.typing import NDArray
@@ -64,6 +68,17 @@ class ConstraintProjector:
             else Separation(hand, margin, tolerance_m=self.config.tolerance_m, max_evals=self.config.max_evals)
         )
         """The self-collision stage (None unless ``config.self_collision_margin_m`` is set)."""
+        radii = {} if self.separation is None else self.separation.proxies.fingertip_radii_m
+        self._grasp_m = {f: radii[THUMB] + radii[f] for f in self.fingers if f in radii and THUMB in radii}
+
+    @property
+    def grasp_distances_m(self) -> dict[str, float]:
+        """With the self-collision stage, per constrainable finger the distance [m] at which its fingertip sphere
+        touches the thumb's (the two radii: 24 mm on the Allegro hand), the distance a finger that joins a pinch is
+        held at (:meth:`respilot.pipeline.intent.PinchIntent.hold_distances_m`): two or three fingertips 1 cm from
+        the thumb's have no room beside each other, touching it they do. Empty without the stage (the paper's
+        projection holds every finger at d, fingertips overlapping as they may)."""
+        return dict(self._grasp_m)
 
     def reset(self) -> None:
         """Forget the warm start (the next projection starts at its q_d)."""
@@ -76,8 +91,11 @@ class ConstraintProjector:
         return None if self._q_previous is None else self._q_previous.copy()
 
     # ------------------------------------------------------------------------------------ public
-    def project(self, q_d: NDArray[np.float64], constrained: Collection[str]) -> ConstraintResult:
-        """q_c for the desired configuration ``q_d`` with the fingers ``constrained`` held at d from the thumb.
+    def project(
+        self, q_d: NDArray[np.float64], constrained: Collection[str], distances_m: Mapping[str, float] | None = None
+    ) -> ConstraintResult:
+        """q_c for the desired configuration ``q_d`` with the fingers ``constrained`` held at d from the thumb
+        (``distances_m``: another distance [m] for some of them, e.g. :attr:`grasp_distances_m`).
 
         Warm-started at the previous q_c (q_d on the first call and after :meth:`reset`). While the
         same fingers stay infeasible frame after frame, the closest-feasible solve runs first (SLSQP
@@ -85,7 +103,7 @@ class ConstraintProjector:
         """
         start = time.perf_counter()
         key = frozenset(self._check_fingers(constrained))
-        result = self._solve(q_d, constrained, self._q_previous, start, closest_first=key == self._infeasible_key)
+        result = self._solve(q_d, constrained, self._q_previous, start, distances_m, closest_first=key == self._infeasible_key)
         if result.status is not Status.HELD:
             self._q_previous = result.q.copy()
         self._infeasible_key = key if result.status is Status.INFEASIBLE else None
@@ -98,14 +116,16 @@ class ConstraintProjector:
         q_init: NDArray[np.float64] | None = None,
         *,
         start_s: float | None = None,
+        distances_m: Mapping[str, float] | None = None,
     ) -> ConstraintResult:
         """One stateless projection from ``q_init`` (clipped; q_d when None); ``project`` without the state.
 
         Args:
             start_s: ``time.perf_counter()`` instant the time budget and ``time_ms`` count from
                 (default: now).
+            distances_m: per finger, a distance to hold other than d [m].
         """
-        return self._solve(q_d, constrained, q_init, start_s if start_s is not None else time.perf_counter())
+        return self._solve(q_d, constrained, q_init, start_s if start_s is not None else time.perf_counter(), distances_m)
 
     def _solve(
         self,
@@ -113,14 +133,16 @@ class ConstraintProjector:
         constrained: Collection[str],
         q_init: NDArray[np.float64] | None,
         start: float,
+        distances_m: Mapping[str, float] | None = None,
         *,
         closest_first: bool = False,
     ) -> ConstraintResult:
-        result = self._solve_tips(q_d, constrained, q_init, start, closest_first=closest_first)
+        result = self._solve_tips(q_d, constrained, q_init, start, distances_m, closest_first=closest_first)
         if self.separation is None or result.status is Status.HELD:
             return result
         warm = self.hand.clip(q_init) if q_init is not None and np.isfinite(q_init).all() else None
-        return self._separate(np.asarray(q_d, dtype=np.float64), result, self._check_fingers(constrained), start, warm)
+        fingers = self._check_fingers(constrained)
+        return self._separate(np.asarray(q_d, dtype=np.float64), result, fingers, start, warm, distances_m)
 
     def _separate(
         self,
@@ -129,6 +151,7 @@ class ConstraintProjector:
         fingers: tuple[str, ...],
         start: float,
         warm: NDArray[np.float64] | None,
+        distances_m: Mapping[str, float] | None = None,
     ) -> ConstraintResult:
         """The self-collision stage after the fingertip constraints: ``result`` as it is when every checked pair
         is clear; else the separated configuration (``infeasible`` when keeping the links apart broke a fingertip
@@ -136,7 +159,8 @@ class ConstraintProjector:
         assert self.separation is not None
         budget = self.config.time_budget_ms
         deadline = None if budget is None else start + budget * 1e-3
-        separated = self.separation.separate(q_d, result.q, fingers, self.config.held_distance_m, deadline, warm)
+        held_m = self._distances(fingers, distances_m) + self.config.feasible_m
+        separated = self.separation.separate(q_d, result.q, fingers, held_m, deadline, warm)
         if separated is None:
             return result
         q, n_pairs = separated
@@ -145,7 +169,7 @@ class ConstraintProjector:
         if not np.isfinite(q).all():
             kept = "no finite configuration"
         else:
-            residual = _worst(self.residuals(q, fingers)) if fingers else 0.0
+            residual = _worst(self.residuals(q, fingers, distances_m)) if fingers else 0.0
             off = residual > self.config.tolerance_m >= result.residual_m  # it broke a constraint the tip solve met
             if off and self.separation.any_close(q, fingers):  # neither clear nor on the constraints: the tips as asked
                 kept = "no clear configuration keeps the fingertip constraints"
@@ -173,6 +197,7 @@ class ConstraintProjector:
         constrained: Collection[str],
         q_init: NDArray[np.float64] | None,
         start: float,
+        distances_m: Mapping[str, float] | None = None,
         *,
         closest_first: bool = False,
     ) -> ConstraintResult:
@@ -183,7 +208,7 @@ class ConstraintProjector:
             return ConstraintResult(q_pass, Status.CONVERGED, _squared(q_pass - q_d), 0.0, 0, _ms(start))
         # The safe fallback (HELD) is the warm start: the previous q_c, or q_d on a cold start.
         safe = self.hand.clip(q_init) if q_init is not None and np.isfinite(q_init).all() else q_pass
-        problem = self._problem(fingers)
+        problem = self._problem(fingers, distances_m)
         self._q[:] = q_pass
         problem.x_d[:] = q_d[problem.index]
         problem.n_evals = 0
@@ -208,11 +233,11 @@ class ConstraintProjector:
             if _worst(residuals_closest) < _worst(residuals):
                 q, residuals = q_closest, residuals_closest
             if closest_status is None or closest_status is Status.TIMEOUT:
-                status, message = Status.TIMEOUT, f"time budget used up; {self._describe(fingers, residuals)}"
+                status, message = Status.TIMEOUT, f"time budget used up; {self._describe(problem, residuals)}"
             elif closest_status is Status.HELD:
                 status, message = Status.HELD, "NLopt failed in the closest-feasible solve"
             elif _worst(residuals) > tolerance:
-                status, message = Status.INFEASIBLE, f"closest feasible configuration: {self._describe(fingers, residuals)}"
+                status, message = Status.INFEASIBLE, f"closest feasible configuration: {self._describe(problem, residuals)}"
             else:
                 # Reachable after all: minimise the cost, now from a feasible start.
                 status = problem.run_slsqp(q[problem.index], deadline) or Status.TIMEOUT
@@ -223,9 +248,9 @@ class ConstraintProjector:
                     status = Status.MAX_EVALS
                     message = "the constraints are met, but SLSQP could not minimise the cost from there"
         if status is Status.TIMEOUT and not message:
-            message = f"time budget used up; {self._describe(fingers, residuals)}"
+            message = f"time budget used up; {self._describe(problem, residuals)}"
         elif status is Status.MAX_EVALS and not message:
-            message = f"stopped after {problem.n_evals} evaluations; {self._describe(fingers, residuals)}"
+            message = f"stopped after {problem.n_evals} evaluations; {self._describe(problem, residuals)}"
         if status is None or status is Status.HELD or not (np.isfinite(q).all() and np.isfinite(residuals).all()):
             reason = message or "the solver produced a non-finite configuration"
             status, message, q = Status.HELD, f"{reason}; previous q_c held", safe
@@ -259,16 +284,19 @@ class ConstraintProjector:
             out[finger] = (float(distance.min()), float(distance.max()))
         return out
 
-    def residuals(self, q: NDArray[np.float64], constrained: Collection[str]) -> NDArray[np.float64]:
-        """Signed ||tip_i - tip_thumb|| - d [m] for each finger of ``constrained`` (sorted as self.fingers)."""
+    def residuals(
+        self, q: NDArray[np.float64], constrained: Collection[str], distances_m: Mapping[str, float] | None = None
+    ) -> NDArray[np.float64]:
+        """Signed ||tip_i - tip_thumb|| - d_i [m] for each finger of ``constrained`` (sorted as self.fingers);
+        d_i is d unless ``distances_m`` gives the finger another."""
         q = self._check_q(q, "q")
         fingers = self._check_fingers(constrained)
         if not fingers:
             return np.zeros(0)
-        return self._residuals_at(self._problem(fingers), q)
+        return self._residuals_at(self._problem(fingers, distances_m), q)
 
     def constraint_jacobian(
-        self, q: NDArray[np.float64], constrained: Collection[str]
+        self, q: NDArray[np.float64], constrained: Collection[str], distances_m: Mapping[str, float] | None = None
     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Signed residuals (m,) and their gradients (m, n) over all joints at ``q`` (zero off the chains)."""
         q = self._check_q(q, "q")
@@ -276,19 +304,31 @@ class ConstraintProjector:
         gradient = np.zeros((len(fingers), self.hand.n_joints))
         if not fingers:
             return np.zeros(0), gradient
-        problem = self._problem(fingers)
+        problem = self._problem(fingers, distances_m)
         self._q[:] = q
         problem.evaluate(q[problem.index])
         gradient[:, problem.index] = problem.gradients
         return problem.values + self._held_above_m, gradient
 
     # ----------------------------------------------------------------------------------- helpers
-    def _problem(self, fingers: tuple[str, ...]) -> Problem:
+    def _problem(self, fingers: tuple[str, ...], distances_m: Mapping[str, float] | None = None) -> Problem:
+        """The problem of ``fingers``, holding each at its distance (d unless ``distances_m`` says otherwise)."""
         key = frozenset(fingers)
         problem = self._problems.get(key)
         if problem is None:
             problem = self._problems[key] = Problem(self._kinematics, self.config, fingers)
+        problem.hold(self._distances(fingers, distances_m))
         return problem
+
+    def _distances(self, fingers: tuple[str, ...], distances_m: Mapping[str, float] | None) -> NDArray[np.float64]:
+        d = np.full(len(fingers), self.config.distance_m)
+        for finger, value in (distances_m or {}).items():
+            if finger not in fingers:
+                continue
+            if not (np.isfinite(value) and value > 0):
+                raise InvalidInputError(f"the distance to hold {finger} at must be positive, got {value} m")
+            d[fingers.index(finger)] = value
+        return d
 
     def _finish(self, problem: Problem, q_pass: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """The full configuration for the problem's best point (clipped), and its signed residuals."""
@@ -328,10 +368,10 @@ class ConstraintProjector:
             names.add(name)
         return tuple(f for f in self.fingers if f in names)
 
-    def _describe(self, fingers: tuple[str, ...], residuals: NDArray[np.float64]) -> str:
-        d = self.config.distance_m
+    def _describe(self, problem: Problem, residuals: NDArray[np.float64]) -> str:
         parts = []
-        for finger, residual in zip(fingers, residuals, strict=True):
+        for finger, residual, held in zip(problem.fingers, residuals, problem.distance, strict=True):
+            d = round(float(held - self.config.feasible_m), 6)
             if abs(residual) > self.config.tolerance_m:
                 side = "beyond" if residual > 0 else "short of"
                 parts.append(f"{finger} tip {d + residual:.4f} m from the {THUMB} tip, {abs(residual):.4f} m {side} d = {d} m")

@@ -14,7 +14,9 @@ The distance is coal's (negative when the proxies overlap) and its gradient is n
 n the unit normal from proxy 1 to proxy 2, J_k(w_k) the Jacobian of the witness point w_k fixed to the
 proxy's link (from Pinocchio's joint Jacobians). The thumb's and a constrained finger's distal links and
 tips are exempt from each other: the fingertip constraint squeezes them into each other on purpose; so are
-two constrained fingers' (both held 1 cm from the thumb's tip, their tips meet at the object). The
+two constrained fingers' (both held 1 cm from the thumb's tip by pedals, their tips meet at the object; the pinch
+intent holds a finger that joins a pinch where its fingertip sphere touches the thumb's instead,
+:attr:`~respilot.constraints.ConstraintProjector.grasp_distances_m`, so that both can stay clear). The
 thumb's and an unconstrained finger's distal links and tips may touch but not interpenetrate (clearance 0,
 not the margin): a pinch without a constraint still closes to contact, as the operator's does.
 Frames with every pair clear cost one distance query per pair and leave q_c bit-identical.
@@ -181,14 +183,15 @@ class Separation:
         q_d: NDArray[np.float64],
         q_c: NDArray[np.float64],
         constrained: tuple[str, ...],
-        distance_m: float | None,
+        distance_m: float | NDArray[np.float64] | None,
         deadline_s: float | None,
         warm: NDArray[np.float64] | None = None,
     ) -> tuple[NDArray[np.float64], int] | None:
         """q_c moved clear of the hand's own links, or None when it already is (nothing solved).
 
         Checks ``q_c`` (the answer of the fingertip constraints, within limits) and keeps their tip
-        distances at ``distance_m`` (None: no tip equality, the tips of ``constrained`` only exempt). The
+        distances at ``distance_m`` (one for all, or one per finger of ``constrained``; None: no tip equality, the
+        tips of ``constrained`` only exempt). The
         first solve starts at ``warm`` (the previous frame's q_c, so that a collision is resolved the same
         way frame after frame: SLSQP stays in the basin it was in) or at q_c. Returns the new configuration
         and the number of pairs constrained; the answer is the best point SLSQP evaluated (the least
@@ -223,7 +226,7 @@ class Separation:
         x0_q: NDArray[np.float64],
         pairs: list[int],
         constrained: tuple[str, ...],
-        distance_m: float | None,
+        distance_m: float | NDArray[np.float64] | None,
         deadline_s: float | None,
     ) -> NDArray[np.float64]:
         hand = self.hand

@@ -27,8 +27,9 @@ __all__ = ["OPT_IN_TASK_METHODS", "TASK_METHODS", "TaskOutcome", "evaluate_tasks
 
 TASK_METHODS: tuple[str, ...] = ("resgp", "resgp_no_constraints", "hkvm", "dexpilot", "joint")
 """The paper's comparison (the default)."""
-OPT_IN_TASK_METHODS: tuple[str, ...] = ("resgp_intent",)
-"""Methods beyond the paper that ``--methods`` also takes: Res-GP with pinch intent in place of the pedals."""
+OPT_IN_TASK_METHODS: tuple[str, ...] = ("resgp_intent", "resgp_grasp")
+"""Methods beyond the paper that ``--methods`` also takes: Res-GP with pinch intent in place of the pedals (one
+finger at a time, or up to three)."""
 TASK_LABELS = {"rot_h": "Rot H", "rot_v": "Rot V", "p_to_q": "P-to-Q", "wrench": "Wrench", "card": "Card", "pivot": "Pivot"}
 """The paper's short task names."""
 METHOD_LABELS = {
@@ -38,6 +39,7 @@ METHOD_LABELS = {
     "dexpilot": "DexPilot",
     "joint": "Joint",
     "resgp_intent": "Res-GP + pinch intent",
+    "resgp_grasp": "Res-GP + grasp intent",
 }
 
 
@@ -141,7 +143,8 @@ def write_task_report(outcomes: dict[str, dict[str, TaskOutcome]], out: Path, ta
         "",
         "Score per task (1 success, 0.5 final state with a task constraint violated, 0 fail) and completion time "
         "(simulated seconds from the script's start). Every method plays the same scripts; `resgp_no_constraints` "
-        "plays them without the pedal presses, `resgp_intent` without them too (pinch intent engages the constraints).",
+        "plays them without the pedal presses, `resgp_intent` and `resgp_grasp` without them too (pinch intent engages "
+        "the constraints).",
         "",
         header,
         "|" + "---|" * (len(task_names) + 2),
@@ -186,7 +189,7 @@ def plot_task_scores(outcomes: dict[str, dict[str, TaskOutcome]], path: Path, ta
     methods = list(outcomes)
     x = np.arange(len(task_names))
     width = 0.8 / max(len(methods), 1)
-    colours = ["#2a7f62", "#8fd0b5", "#c0504d", "#e39b45", "#6c7a89", "#4f6fb0"]
+    colours = ["#2a7f62", "#8fd0b5", "#c0504d", "#e39b45", "#6c7a89", "#4f6fb0", "#9b6fb8"]
     fig, ax = plt.subplots(figsize=(9, 3.6), dpi=130)
     for i, method in enumerate(methods):
         scores = [outcomes[method][t].score if t in outcomes[method] else 0.0 for t in task_names]

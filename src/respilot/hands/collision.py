@@ -106,6 +106,17 @@ class SelfCollisionModel:
         return self._geometry
 
     @property
+    def fingertip_radii_m(self) -> dict[str, float]:
+        """Per finger, the radius [m] of the sphere proxy on its last link (the fingertip; 0.012 on the Allegro
+        hand), for the fingers that have one."""
+        radii: dict[str, float] = {}
+        for item, group, distal in zip(self._geometry.geometryObjects, self.groups, self._distal, strict=True):
+            radius = getattr(item.geometry, "radius", None)
+            if distal and type(item.geometry).__name__ == "Sphere" and radius is not None:
+                radii[group] = max(radii.get(group, 0.0), float(radius))
+        return radii
+
+    @property
     def distal(self) -> tuple[bool, ...]:
         """Per proxy: whether it sits on a finger's last link (the distal link or its tip)."""
         return tuple(self._distal)

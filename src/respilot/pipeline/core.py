@@ -4,6 +4,7 @@
        the operator's pinches, :mod:`respilot.pipeline.intent`, which also cross-fades q_c when R_c changes)
     2. q_d = retargeter(frame)          (a base, or a base plus a residual: Res-GP is HKVM + residual GPs)
     3. q_c = constraint projection of q_d onto R_c                      (warm-started)
+    4. with the projection's self-collision stage, the end of a detour faded (:mod:`respilot.pipeline.fade`)
 
 Every result carries per-stage timings (the retargeter reports how much of its time was its residual, so
 base and residual are timed apart without looking at its type) and the toggles it applied. Safety:
@@ -25,6 +26,7 @@ from respilot.constraints import ConstraintProjector
 from respilot.frames import HandFrame
 from respilot.io.toggles import ConstraintToggles, ToggleEvent
 from respilot.optim.report import Status
+from respilot.pipeline.fade import CommandFade
 from respilot.retarget.base import Retargeter
 
 if TYPE_CHECKING:
@@ -106,6 +108,8 @@ class Pipeline:
         )
         self._safe_q = self.hand.clip(np.zeros(self.hand.n_joints))
         self.intent = intent
+        self._detour_fade = CommandFade() if intent is None and projector.separation is not None else None
+        """Without the intent (which fades its own), the end of a self-collision detour is still faded."""
 
     @property
     def last_safe_q(self) -> NDArray[np.float64]:
@@ -118,7 +122,17 @@ class Pipeline:
         self.toggles.reset()
         if self.intent is not None:
             self.intent.reset()
+        if self._detour_fade is not None:
+            self._detour_fade.reset()
         self._safe_q = self.hand.clip(np.zeros(self.hand.n_joints))
+
+    def _robot_gaps_m(self, fingers: frozenset[str]) -> dict[str, float]:
+        """Each finger's fingertip distance from the thumb tip in the last command [m]."""
+        if not fingers:
+            return {}
+        positions = self.hand.keypoint_positions(self._safe_q)
+        thumb = positions[self.hand.fingertips["thumb"]]
+        return {f: float(np.linalg.norm(positions[self.hand.fingertips[f]] - thumb)) for f in fingers}
 
     def compute_desired_q(self, frame: HandFrame, toggle_events: Iterable[ToggleEvent] = ()) -> PipelineResult:
         """Run Algorithm 2 on one frame; never raises for what a stage does (the result says what went wrong)."""
@@ -149,16 +163,25 @@ class Pipeline:
             if result.status not in _OK:
                 status, message = result.status, f"retargeter: {result.message or result.status}"
             stage = "constraints"
-            projected = self.projector.project(q_d, constrained)
+            distances = None
+            if self.intent is not None:
+                distances = self.intent.hold_distances_m(
+                    self.projector.config.distance_m, self.projector.grasp_distances_m, self._robot_gaps_m(constrained)
+                )
+            projected = self.projector.project(q_d, constrained, distances)
             residual_m = projected.residual_m
             if projected.status not in _OK and status in _OK:
                 status, message = projected.status, f"constraints: {projected.message or projected.status}"
             q_c = projected.q
-            if self.intent is not None:
+            if self.intent is not None or self._detour_fade is not None:
                 projector, pinching, previous = self.projector, constrained, self._safe_q
                 clear = None if projector.separation is None else (lambda q: projector.keep_clear(q, pinching, previous))
                 detour = projected.separated_pairs > 0
-                q_c = self.intent.blend(q_d, q_c, self.hand.lower_rad, self.hand.upper_rad, clear, detour)
+                lower, upper = self.hand.lower_rad, self.hand.upper_rad
+                if self.intent is not None:
+                    q_c = self.intent.fade.apply(q_d, q_c, lower, upper, clear, detour)
+                elif self._detour_fade is not None:
+                    q_c = self._detour_fade.apply(q_d, q_c, lower, upper, clear, detour)
         except Exception as error:  # any stage, any exception: hold the last safe command and say why
             q_c, status = self._safe_q, Status.HELD
             message = f"{stage}: {type(error).__name__} at frame t={frame.timestamp_s:.3f} s: {error}"

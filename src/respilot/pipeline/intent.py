@@ -12,9 +12,13 @@ Per finger (index, middle, ring) a small state machine:
   finger's shape is a tip pinch (the thumb tip is nearer the
   finger's tip than its PIP joint: not a key pinch on the side of the finger's middle phalanx, nor a fist).
 - ``intent`` -> ``free`` when the gap opens past the open threshold (hysteresis: no chatter in between).
-- At most ``max_intent`` fingers (default 1) are engaged by intent, the nearest candidates first; a finger
-  that meets the conditions replaces an engaged one whose gap is back above its close threshold or larger
-  than its own by more than half its band (the thumb moved from one finger to the other).
+- Several fingers may be engaged at once (a tripod or quadpod grasp as well as a pinch), nearest first. The
+  first engaged finger is the pinch, held at the projection's d; a finger that joins it is held where its
+  fingertip sphere touches the thumb's (:meth:`PinchIntent.hold_distances_m`, with the projection's
+  self-collision stage: two fingertips 1 cm from the thumb's have no room beside each other). With
+  ``max_intent`` below the number of fingers, a finger that meets the conditions replaces an engaged one whose
+  gap is back above its close threshold or larger than its own by more than half its band (the thumb moved
+  from one finger to the other).
 - An explicit toggle always wins: pressed while engaged (by intent or a press) -> ``held_open``, which keeps
   the constraint off until the hand opens past the open threshold (then ``free``) or the next press;
   pressed while not engaged -> ``pedal``, engaged until the next press whatever the hand does.
@@ -26,18 +30,16 @@ close = loosest + width / 2 (within half a finger's width of the loosest pinch),
 whole finger's width apart). Without a calibration, the same rule on the default human model's knuckles and
 a loosest pinch of :data:`DEFAULT_LOOSEST_M` (20 mm: keypoints of touching pads sit about that far apart).
 
-Smoothness: when R_c changes, q_c moves from the old correction (q_c - q_d of the previous frame) to the
-new one over ``blend_frames`` frames N, each frame covering 1/(frames left) of the way (linear: q_c = q_d +
-(1 - w) * old + w * new, w = 1/N ... 1); q_d is smooth, so q_c has no step beyond 1/N of what the projection
-needs. With the projection's self-collision stage a faded configuration that brings links together is moved
-apart, and the fade goes on from there (the detour fades out too); so does the end of a detour the
-projection itself made.
+Smoothness (:mod:`respilot.pipeline.fade`, over ``blend_frames`` frames): an engaged finger's distance goes from
+the gap its robot fingertip has to d (:meth:`PinchIntent.hold_distances_m`), each frame's q_c the projection's
+answer; a release, and the end of a detour of the projection's self-collision stage, cross-fade q_c from the last
+output (:attr:`PinchIntent.fade`).
 """
 
 from __future__ import annotations
 
 import itertools
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -48,18 +50,15 @@ from respilot.errors import InvalidInputError, UnknownNameError
 from respilot.frames import HandFrame
 from respilot.hands.human import HumanHand
 from respilot.io.toggle_events import DEFAULT_FINGERS, ToggleEvent
+from respilot.pipeline.fade import CommandFade, DistanceRamp
 
-__all__ = ["DEFAULT_LOOSEST_M", "DETOUR_PATIENCE", "FingerThresholds", "PinchIntent", "finger_width_m", "tip_gaps_m"]
+__all__ = ["DEFAULT_LOOSEST_M", "FingerThresholds", "PinchIntent", "finger_width_m", "tip_gaps_m"]
 
 THUMB_TIP = 4
 TIPS = {"index": 8, "middle": 12, "ring": 16}
 PIPS = {"index": 6, "middle": 10, "ring": 14}
 KNUCKLES = (5, 9, 13, 17)
 DEFAULT_LOOSEST_M = 0.020
-DETOUR_PATIENCE = 4
-"""The fade out of the projection's detour does not count down in a frame it had to be moved apart (the
-operator's hand went through where the robot's fingers cannot: the command waits beside the obstacle), for at
-most this many times ``blend_frames`` frames; a fade after a change of R_c always ends on time."""
 STILL_M_S = 0.05
 """Gap rates up to this [m/s] count as still (tracking noise and tremor); faster is opening."""
 
@@ -109,9 +108,8 @@ class PinchIntent:
         human: the human model for frames that carry only glove angles.
         still_m_s: gap rates up to this count as still.
         blend_frames: frames over which q_c cross-fades when R_c changes (1: no blend).
-        max_intent: the most fingers intent engages at once (presses add more). 1: a robot fingertip held 1 cm
-            from the thumb's leaves no room for another (on the Allegro hand two tips 1 cm from the thumb's
-            are at most 2 cm apart, their 12 mm spheres need 2.4 cm, and the fingers' links collide).
+        max_intent: the most fingers intent engages at once (presses add more); default every finger. The
+            fingers that join the first are held at the grasp distance (:meth:`hold_distances_m`).
     """
 
     thresholds: dict[str, FingerThresholds]
@@ -120,12 +118,11 @@ class PinchIntent:
     blend_frames: int = 4
     max_intent: int = 1
     _fingers: dict[str, _Finger] = field(init=False, repr=False)
+    _order: list[str] = field(init=False, repr=False, default_factory=list)
     _active: frozenset[str] = field(init=False, repr=False, default=frozenset())
-    _last_offset: NDArray[np.float64] | None = field(init=False, repr=False, default=None)
-    _fade_left: int = field(init=False, repr=False, default=0)
-    _fade_used: int = field(init=False, repr=False, default=0)
-    _patient: bool = field(init=False, repr=False, default=False)
-    _detour: bool = field(init=False, repr=False, default=False)
+    fade: CommandFade = field(init=False, repr=False)
+    """The cross-fade of q_c after a release or the end of a detour (the pipeline applies it after the projection)."""
+    _ramp: DistanceRamp = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         unknown = [f for f in self.thresholds if f not in TIPS]
@@ -137,6 +134,8 @@ class PinchIntent:
             raise InvalidInputError(f"blend_frames must be at least 1, got {self.blend_frames}")
         if self.max_intent < 1:
             raise InvalidInputError(f"max_intent must be at least 1, got {self.max_intent}")
+        self.fade = CommandFade(self.blend_frames)
+        self._ramp = DistanceRamp(self.blend_frames)
         self.reset()
 
     # ---------------------------------------------------------------------------------- building
@@ -176,9 +175,9 @@ class PinchIntent:
         """Everything free, no blend in progress."""
         self._fingers = {f: _Finger() for f in TIPS}
         self._active = frozenset()
-        self._last_offset = None
-        self._fade_left = self._fade_used = 0
-        self._patient = self._detour = False
+        self._order = []
+        self.fade.reset()
+        self._ramp.reset()
 
     @property
     def active(self) -> frozenset[str]:
@@ -188,6 +187,20 @@ class PinchIntent:
     def states(self) -> dict[str, str]:
         """Each finger's state (``free``, ``intent``, ``pedal``, ``held_open``)."""
         return {f: s.state for f, s in self._fingers.items()}
+
+    def engaged_order(self) -> tuple[str, ...]:
+        """R_c in the order its fingers were engaged (the first is the pinch the others joined)."""
+        return tuple(self._order)
+
+    def hold_distances_m(self, d_m: float, grasp_m: dict[str, float], gaps_m: dict[str, float]) -> dict[str, float]:
+        """This frame's distance [m] to hold each finger of R_c at. The first engaged finger pinches at ``d_m``;
+        fingers that join it are held at their ``grasp_m`` distance (the projection's
+        :attr:`~respilot.constraints.ConstraintProjector.grasp_distances_m`, where the fingertip sphere touches the
+        thumb's: they close round the thumb beside it, touching, as fingertips round an object between them do; d
+        when not given). A newly engaged finger starts at ``gaps_m`` (its robot fingertip's distance from the thumb
+        tip in the last command) and gets there over ``blend_frames`` frames (:class:`DistanceRamp`)."""
+        targets = {f: (d_m if k == 0 else grasp_m.get(f, d_m)) for k, f in enumerate(self._order)}
+        return self._ramp.distances_m(targets, gaps_m)
 
     def gaps_m(self) -> dict[str, float]:
         """Each finger's thumb-to-fingertip distance in the last frame [m] (fingers not measured yet left out)."""
@@ -221,70 +234,36 @@ class PinchIntent:
                 candidates.append(name)
         self._engage(sorted(candidates, key=gaps.__getitem__), gaps)
         active = frozenset(f for f, s in self._fingers.items() if s.state in ("intent", "pedal"))
-        if active != self._active:
-            self._fade_left = self.blend_frames if self._last_offset is not None else 0
-            self._fade_used, self._patient = 0, False
+        joined = sorted(active - set(self._order), key=gaps.__getitem__)  # engaged in the same frame: nearest first
+        self._order = [f for f in self._order if f in active] + joined
+        if self._active - active:  # a release: the joint-space fade (an engagement ramps its distance instead)
+            self.fade.start()
         self._active = active
         reason = ", ".join(
             f"{f}: {s.state} {1e3 * gaps[f]:.0f} mm" for f, s in self._fingers.items() if s.state != "free" or f in active
         )
         return active, reason
 
-    def blend(
-        self,
-        q_d: NDArray[np.float64],
-        q_c: NDArray[np.float64],
-        lower: NDArray[np.float64],
-        upper: NDArray[np.float64],
-        clear: Callable[[NDArray[np.float64]], NDArray[np.float64]] | None = None,
-        detour: bool = False,
-    ) -> NDArray[np.float64]:
-        """q_c cross-faded from the last output's correction to this one after a change of R_c: each frame covers
-        1 / (frames left) of the way, so over ``blend_frames`` frames the fade is linear and the last frame is q_c.
-
-        ``clear``: the configuration nearest a cross-faded one that keeps the hand's links apart (the projection's
-        self-collision stage, :meth:`respilot.constraints.ConstraintProjector.keep_clear`; the configuration
-        itself when it is clear). The next frame fades on from there, so a detour is faded out over the frames
-        left instead of ending in a step (the fade out of the projection's own detour waits while it has to be
-        moved apart: :data:`DETOUR_PATIENCE`).
-        ``detour``: whether the projection moved this frame's q_c apart; the frame after a detour ends starts a
-        fade as a change of R_c does (the configuration it held the links apart in is left smoothly).
-        """
-        offset = q_c - q_d
-        out = q_c
-        if self._detour and not detour and self._fade_left == 0 and self._last_offset is not None:
-            self._fade_left, self._fade_used, self._patient = self.blend_frames, 0, True
-        self._detour = detour
-        if self._fade_left > 1 and self._last_offset is not None:
-            share = 1.0 / self._fade_left
-            out = np.clip(q_d + (1.0 - share) * self._last_offset + share * offset, lower, upper)
-            moved = False
-            if clear is not None:
-                cleared = clear(out)
-                moved, out = not np.array_equal(cleared, out), cleared
-            self._fade_used += 1
-            if not (moved and self._patient and self._fade_used < DETOUR_PATIENCE * self.blend_frames):
-                self._fade_left -= 1
-        else:
-            self._fade_left = 0
-        self._last_offset = out - q_d
-        return out
-
     def _engage(self, candidates: list[str], gaps: dict[str, float]) -> None:
-        """Engage the candidates nearest first, at most ``max_intent`` fingers by intent. A candidate takes the
-        place of the farthest intent finger when that one no longer meets its own close threshold, or is
-        farther from the thumb than the candidate by more than half the candidate's hysteresis band (the
-        operator moved the thumb from one finger to another without opening the hand; the half band keeps
+        """Engage the candidates nearest first. The first engages; a candidate joins the intent fingers when it is
+        about as near the thumb as the nearest of them, within half its hysteresis band (fingertips closing round
+        one object together; a finger hovering beside a pinch is farther), while fewer than ``max_intent`` are
+        engaged. Otherwise it takes the place of the farthest intent finger when that one no longer meets its own
+        close threshold, or is farther from the thumb than the candidate by more than half the candidate's band
+        (the operator moved the thumb from one finger to another without opening the hand; the half band keeps
         two fingers about as near from trading places back and forth)."""
         for name in candidates:
             engaged = [f for f, s in self._fingers.items() if s.state == "intent"]
-            if len(engaged) >= self.max_intent:
-                farthest = max(engaged, key=gaps.__getitem__)
-                band = self.thresholds[name]
-                loose = gaps[farthest] >= self.thresholds[farthest].close_m
-                if not (loose or gaps[name] + 0.5 * (band.open_m - band.close_m) < gaps[farthest]):
-                    return
-                self._fingers[farthest].state = "free"
+            band = self.thresholds[name]
+            half_m = 0.5 * (band.open_m - band.close_m)
+            if engaged:
+                joins = len(engaged) < self.max_intent and gaps[name] <= min(gaps[f] for f in engaged) + half_m
+                if not joins:
+                    farthest = max(engaged, key=gaps.__getitem__)
+                    loose = gaps[farthest] >= self.thresholds[farthest].close_m
+                    if not (loose or gaps[name] + half_m < gaps[farthest]):
+                        continue
+                    self._fingers[farthest].state = "free"
             self._fingers[name].state = "intent"
 
     def _measure(self, frame: HandFrame) -> tuple[dict[str, float], dict[str, bool]]:

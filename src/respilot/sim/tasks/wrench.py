@@ -49,10 +49,21 @@ head's rims) above the table top. Final window = the last :data:`FINAL_WINDOW_S`
 
 Script (authored against Res-GP, watching rendered frames, the fingertips and the wrench's pose): the middle
 finger comes down beside the handle's far side while the thumb waits above; the thumb comes down on the near
-side; the middle pedal turns the thumb-middle constraint on (the 1 cm set point lies inside the grip, so the
-PD squeezes); the operator lifts the pinch straight up in seven steps to under the palm (the lift poses were
-practised on the Res-GP hand until both tips rose level, see :data:`LIFT_POSES_DEG`); index and ring curl round
-the handle, the pedal is released and the middle curls too: a four-finger power grasp.
+side; the operator squeezes the handle between them (:data:`SQUEEZE_DEG`, 1.5 s) and the middle pedal turns the
+thumb-middle constraint on (the 1 cm set point lies inside the grip, so the PD squeezes); the operator lifts the
+pinch straight up in seven steps to under the palm, still squeezing (the lift poses were practised on the Res-GP
+hand until both tips rose level, see :data:`LIFT_POSES_DEG`); index and ring curl round the handle, the pedal is
+released and the middle curls too: a four-finger power grasp.
+
+The squeeze is what a person pinching the handle does with their own fingers, and what pinch intent reads
+(``resgp_intent`` plays the script without the pedal presses): without it the scripted hand's middle fingertip
+stayed 67 mm from the thumb's while the pedal did the squeezing, which no hand-based intent can see. With it
+the operator's tips come to 34 mm apart (33-39 mm during the lift: the 14 mm grip plus two finger pads), and the
+intent engages at 6.1 s, 0.3 s after the pedal would. It was practised with both
+runs: the middle curled 26, 28 or 30 deg further at its knuckle and 10 deg at its last joint, held 1.5 s, scores 1
+with the pedals and with intent (28 is used); 26 deg at the knuckle alone too, 30 alone drops the pedal run to 0.5
+(the wrench touches the table at the end). Held 1.0 s, 20 and 25 deg left the intent engaging after the lift had
+begun (it engages as the gap crosses the close threshold, 38 mm for the default operator): never lifted.
 """
 
 from __future__ import annotations
@@ -207,11 +218,19 @@ LIFT_POSES_DEG: tuple[dict[str, float], ...] = (
 """The thumb-middle pinch from the table (first) to under the palm (last): glove channels [deg] set on calibration
 pose ``pinch_middle_far``. The operator practised them on the Res-GP hand so that both tips rise straight up, level,
 about 40 mm apart, through the fingertip heights of :data:`LIFT_HEIGHTS_MM`. They were found by solving, per height, for
-the glove angles whose Res-GP output puts the two tips there (the operator's practice, done numerically)."""
+the glove angles whose Res-GP output puts the two tips there (the operator's practice, done numerically). The script
+plays them with the squeeze (:data:`SQUEEZE_DEG`) on top."""
 
 
 LIFT_HEIGHTS_MM = (34, 42, 52, 62, 72, 82, 92, 100)
 """The fingertip heights above the world origin [mm] the lift poses reach on the Res-GP hand."""
+
+
+SQUEEZE_DEG = {"middle_mcp_flex": 28.0, "middle_dip_flex": 10.0}
+"""How much further the operator curls the middle finger [deg] to squeeze the handle, from the squeeze on (the lift
+poses are then played with it): the operator's thumb and middle fingertips 34 mm apart, as round a 14 mm grip."""
+SQUEEZE_S = 1.5
+"""How long the operator takes to squeeze and hold it before lifting [s]."""
 
 
 def _shifted(angles_rad: NDArray[np.float64], delta_deg: dict[str, float]) -> NDArray[np.float64]:
@@ -327,8 +346,10 @@ class WrenchTask(Task):
     def script(self) -> OperatorScript:
         open_hand = pose("flat")
         base, fist = pose("pinch_middle_far"), pose("fist")
-        path = [_set(base, p) for p in LIFT_POSES_DEG]
-        top, bottom = path[-1], _shifted(path[0], {"middle_mcp_flex": -2.0})
+        practised = [_set(base, p) for p in LIFT_POSES_DEG]
+        path = [_shifted(p, SQUEEZE_DEG) for p in practised]
+        top, bottom = practised[-1], _shifted(practised[0], {"middle_mcp_flex": -2.0})
+        squeezed = _shifted(bottom, SQUEEZE_DEG)
         middle_down = top.copy()
         middle_down[8:12] = bottom[8:12]
         middle_ahead = _shifted(middle_down, {"middle_mcp_flex": -20.0, "middle_pip_flex": 15.0, "middle_dip_flex": 7.5})
@@ -343,17 +364,18 @@ class WrenchTask(Task):
             (2.5, middle_ahead, "middle curled above the far side of the handle, thumb up"),
             (1.0, middle_down, "middle comes down beside the handle"),
             (1.5, bottom, "thumb comes down: the pinch closes on the handle"),
-            (1.0, bottom, "squeeze"),
+            (SQUEEZE_S, squeezed, "squeeze: the middle curls further, the tips 34 mm apart"),
             *[(0.4, shape, f"lift to {height} mm") for shape, height in zip(path[1:], LIFT_HEIGHTS_MM[1:], strict=True)],
             (1.0, wrap, "index and ring wrap the handle"),
             (1.5, fist_all, "middle wraps too: power grasp"),
             (2.0, fist_all, "hold"),
         ]
-        pedal = [(5.8, "middle"), (11.5, "middle")]
+        pedal = [(5.8, "middle"), (12.0, "middle")]
         notes = (
-            "Middle finger down beside the handle's far side, thumb waiting above; thumb down on the near side; middle "
-            "pedal on (the thumb-middle constraint squeezes the grip); the pinch lifted straight up in seven practised "
-            "steps to under the palm; index and ring wrap the handle; pedal off and the middle wraps too; hold. Authored "
+            "Middle finger down beside the handle's far side, thumb waiting above; thumb down on the near side; the "
+            "operator squeezes (middle curled further) and the middle pedal goes on (the thumb-middle constraint squeezes "
+            "the grip); the pinch lifted straight up in seven practised steps to under the palm; index and ring wrap the "
+            "handle; pedal off and the middle wraps too; hold. Authored "
             "against Res-GP watching rendered frames, the fingertip heights and the wrench's pose."
         )
         return OperatorScript.build(steps, pedal, notes=notes, tail_s=1.0)
