@@ -249,3 +249,27 @@ def test_a_finger_that_joins_a_pinch_is_held_where_its_tip_touches_the_thumbs(
     assert safe.residuals(joined.q, both)[1] == pytest.approx(0.014, abs=TOLERANCE_M)  # against d: 14 mm beyond it
     with pytest.raises(InvalidInputError, match="middle"):
         safe.solve(q_d, both, distances_m={"middle": -0.01})
+
+
+def test_without_intent_the_end_of_a_detour_is_faded(hand: RobotHand) -> None:
+    from respilot.evaluation.operators import paper_operators
+    from respilot.evaluation.sweep import workspace_sweep
+    from respilot.factory import build_pipeline, build_retargeter
+    from respilot.frames import HandFrame
+
+    profile = paper_operators()[0]
+    t_s, angles = workspace_sweep(profile, passes=1)
+    keypoints = profile.operator.hand.keypoints(angles[:200])
+    pipeline = build_pipeline(build_retargeter("hkvm", hand), constraint=ConstraintConfig(self_collision_margin_m=MARGIN_M))
+    separation = pipeline.projector.separation
+    assert separation is not None and pipeline.intent is None
+    offsets, solved = [], []
+    for k in range(200):
+        result = pipeline.compute_desired_q(HandFrame(float(t_s[k]), angles[k], keypoints[k]))
+        offsets.append(float(np.abs(result.q_c - result.q_d).max()))
+        solved.append(separation.last_solved)
+    end = next(k for k in range(1, 200) if solved[k - 1] and not any(solved[k : k + 5]))  # a detour ends at frame k
+    held = offsets[end - 1]
+    assert held > 0.05  # the stage held a finger aside ...
+    # ... and the command comes back over four frames (a quarter each) instead of jumping to q_d
+    np.testing.assert_allclose(offsets[end : end + 4], [0.75 * held, 0.5 * held, 0.25 * held, 0.0], atol=0.01)
