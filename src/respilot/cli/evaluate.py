@@ -186,7 +186,7 @@ def register(commands: argparse._SubParsersAction) -> None:  # type: ignore[type
         help="the six end-to-end tasks in simulation (MuJoCo): every task script through each method, scored",
         description="Plays each task's scripted operator through Res-GP with and without its constraints and, "
         "unchanged, through HKVM, DexPilot and Joint, in the simulated hand (--methods resgp_intent: Res-GP with pinch "
-        "intent in place of the script's pedal presses; resgp_grasp: the same, up to three fingers at once); "
+        "intent in place of the script's pedal presses; resgp_grasp: the same, two fingers at once); "
         "writes tasks.md, tasks.json, tasks.png, "
         "a video (or PNG strip) per task and method, and the run records. Needs respilot[sim].",
     )
@@ -197,7 +197,7 @@ def register(commands: argparse._SubParsersAction) -> None:  # type: ignore[type
         choices=(*TASK_METHODS, *OPT_IN_TASK_METHODS),
         default=list(TASK_METHODS),
         help="methods (default: the paper's five; also resgp_intent: Res-GP with pinch intent in place of the pedals, "
-        "resgp_grasp: the same with up to three fingers at once)",
+        "resgp_grasp: the same with two fingers at once)",
     )
     tasks.add_argument("--tasks", nargs="+", choices=task_names, help="a subset of the six tasks (default: all)")
     tasks.add_argument(

@@ -85,7 +85,7 @@ def register_fidelity(evaluations: argparse._SubParsersAction) -> None:  # type:
         choices=(*METHODS, *INTENT_METHODS, *(f"{method}_safe" for method in (*METHODS, *INTENT_METHODS))),
         default=["hkvm", "dexpilot", "resgp", "resgp_intent"],
         help="default: hkvm dexpilot resgp resgp_intent (Res-GP with pinch intent and self-collision avoidance); "
-        "resgp_grasp: resgp_intent with up to three fingers engaged at once (tripod and quadpod grasps); "
+        "resgp_grasp: resgp_intent with two fingers engaged at once (tripod grasps); "
         "METHOD_safe: that method with the projection's self-collision stage (1 mm clearance between the links of "
         "different fingers and the palm)",
     )

@@ -284,7 +284,7 @@ def register(commands: argparse._SubParsersAction) -> None:  # type: ignore[type
         "--method",
         choices=(*METHODS, *INTENT_METHODS),
         help="method (default: resgp with --calibration, else hkvm; resgp_intent: Res-GP with pinch intent; "
-        "resgp_grasp: the same, up to three fingers at once)",
+        "resgp_grasp: the same, two fingers at once)",
     )
     teleop.add_argument("--preset", help="settings instead of the method's shipped preset (a name or a YAML file)")
     teleop.add_argument("--calibration", type=Path, help="operator calibration file (for joint and the learned methods)")

@@ -39,7 +39,7 @@ PIPELINE_METHODS: dict[str, PipelineMethod] = {
 }
 """Method name -> what it runs. ``resgp_intent``: Res-GP (its HKVM base with continuity and recovery), pinch
 intent in place of pedals (one finger at a time), and self-collision avoidance in the projection.
-``resgp_grasp``: the same with up to three fingers by intent (tripod and quadpod grasps: a finger about as near
+``resgp_grasp``: the same with two fingers at once by intent (a tripod grasp: a finger about as near
 the thumb as the engaged one joins it, held where its fingertip sphere touches the thumb's)."""
 
 INTENT_METHODS: dict[str, str] = {name: method.retargeting for name, method in PIPELINE_METHODS.items() if method.intent}

@@ -29,7 +29,7 @@ TASK_METHODS: tuple[str, ...] = ("resgp", "resgp_no_constraints", "hkvm", "dexpi
 """The paper's comparison (the default)."""
 OPT_IN_TASK_METHODS: tuple[str, ...] = ("resgp_intent", "resgp_grasp")
 """Methods beyond the paper that ``--methods`` also takes: Res-GP with pinch intent in place of the pedals (one
-finger at a time, or up to three)."""
+finger at a time, or two)."""
 TASK_LABELS = {"rot_h": "Rot H", "rot_v": "Rot V", "p_to_q": "P-to-Q", "wrench": "Wrench", "card": "Card", "pivot": "Pivot"}
 """The paper's short task names."""
 METHOD_LABELS = {
