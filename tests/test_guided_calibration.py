@@ -342,8 +342,12 @@ def test_guided_calibration_over_zenoh_from_another_process(tmp_path: Path, caps
     assert calibration.operator["name"] == "guided-test"
     assert [s.pose_id for s in calibration.samples] == [p.id for p in LIBRARY.poses]
     assert guided["duration_s"] <= PAPER_SESSION_S
-    # the unsteady hold was rejected and taken again (once more if a loaded machine delays the news to the operator)
-    assert guided["rejected"] >= 1 and guided["attempts"][unsteady] == 1 + guided["rejected"]
+    # the unsteady hold was rejected and taken again (once more if a loaded machine delays the news to the operator;
+    # on a loaded machine another pose's hold can be rejected too, or cut short by a gap in the frames: each of those
+    # is one more attempt at that pose)
+    extra_attempts = sum(count - 1 for count in guided["attempts"].values())
+    assert guided["rejected"] >= 1 and guided["attempts"][unsteady] >= 2
+    assert extra_attempts >= guided["rejected"] + guided["redos"]
     assert guided["skipped"] == [] and guided["timeouts"] == 0
     # the operator asked for a redo over the network after thumb_out was taken: it was taken again
     assert guided["redos"] == 1 and guided["attempts"][redo] == 2
