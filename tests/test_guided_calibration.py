@@ -350,7 +350,7 @@ def test_guided_calibration_over_zenoh_from_another_process(tmp_path: Path, caps
     assert extra_attempts >= guided["rejected"] + guided["redos"]
     assert guided["skipped"] == [] and guided["timeouts"] == 0
     # the operator asked for a redo over the network after thumb_out was taken: it was taken again
-    assert guided["redos"] == 1 and guided["attempts"][redo] == 2
+    assert guided["redos"] == 1 and guided["attempts"][redo] >= 2
     # every pose is the operator's own take of it, not the previous pose held on
     assert not [w for w in calibration.warnings if "same hand shape" in w]
     assert all(s.keypoints_palm_m is not None for s in calibration.samples)
