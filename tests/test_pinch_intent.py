@@ -174,13 +174,15 @@ def test_with_more_fingers_a_finger_about_as_near_joins_and_a_hovering_one_does_
         engaged, _ = grasp.update(HandFrame(0.01 * k, None, _two_fingers(0.015, 0.018)))
     assert engaged == {"index", "middle"} and grasp.engaged_order() == ("index", "middle")
     # the first pinches at d, the joined finger is held touching the thumb's tip; both from where the robot tips are
-    ramp = [grasp.hold_distances_m(0.010, {"index": 0.024, "middle": 0.024}, {"index": 0.05, "middle": 0.06}) for _ in range(5)]
+    gaps = {"index": 0.05, "middle": 0.06}
+    ramp = [grasp.hold_distances_m(0.010, {"index": 0.024, "middle": 0.024}, gaps.__getitem__) for _ in range(5)]
     assert ramp[0] == pytest.approx({"index": 0.040, "middle": 0.051})  # a quarter of the way
     assert ramp[3] == ramp[4] == pytest.approx({"index": 0.010, "middle": 0.024})  # there after four frames
     hover = PinchIntent({"index": BAND, "middle": BAND}, max_intent=3)
     for k in range(3):  # the index pinches at 10 mm, the middle hovers at 28 mm (below its close threshold)
         engaged, _ = hover.update(HandFrame(0.01 * k, None, _two_fingers(0.010, 0.028)))
-    assert engaged == {"index"} and hover.hold_distances_m(0.010, {"index": 0.024}, {"index": 0.010}) == {"index": 0.010}
+    assert engaged == {"index"}
+    assert hover.hold_distances_m(0.010, {"index": 0.024}, {"index": 0.010}.__getitem__) == {"index": 0.010}
     for k in range(3, 6):  # the index opens past its open threshold: the middle, pinching now, is the first
         engaged, _ = hover.update(HandFrame(0.01 * k, None, _two_fingers(0.045, 0.012)))
     assert engaged == {"middle"} and hover.engaged_order() == ("middle",)

@@ -233,8 +233,8 @@ def test_a_finger_that_joins_a_pinch_is_held_where_its_tip_touches_the_thumbs(
 ) -> None:
     # Index and middle both constrained: at d = 1 cm each their tips have no room beside each other.
     q_d = configuration(hand, index=[0.0, 0.9, 0.6, 0.4], middle=[0.0, 0.9, 0.6, 0.4], thumb=[1.2, 0.6, 0.3, 0.6])
-    assert safe.grasp_distances_m == {"index": 0.024, "middle": 0.024, "ring": 0.024}  # two 12 mm fingertip spheres
-    assert plain.grasp_distances_m == {}  # the paper's projection: every finger at d, tips overlapping as they may
+    assert dict(safe.grasp_distances_m) == {"index": 0.024, "middle": 0.024, "ring": 0.024}  # two 12 mm fingertip spheres
+    assert dict(plain.grasp_distances_m) == {}  # the paper's projection: every finger at d, tips overlapping as they may
     both = ("index", "middle")
     crowded = safe.solve(q_d, both)
     assert "no clear configuration keeps the fingertip constraints" in crowded.message

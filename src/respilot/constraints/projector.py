@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Collection, Mapping
+from types import MappingProxyType
 
 import numpy as np
 from numpy.typing import NDArray
@@ -69,16 +70,16 @@ class ConstraintProjector:
         )
         """The self-collision stage (None unless ``config.self_collision_margin_m`` is set)."""
         radii = {} if self.separation is None else self.separation.proxies.fingertip_radii_m
-        self._grasp_m = {f: radii[THUMB] + radii[f] for f in self.fingers if f in radii and THUMB in radii}
+        self._grasp_m = MappingProxyType({f: radii[THUMB] + radii[f] for f in self.fingers if f in radii and THUMB in radii})
 
     @property
-    def grasp_distances_m(self) -> dict[str, float]:
+    def grasp_distances_m(self) -> Mapping[str, float]:
         """With the self-collision stage, per constrainable finger the distance [m] at which its fingertip sphere
         touches the thumb's (the two radii: 24 mm on the Allegro hand), the distance a finger that joins a pinch is
         held at (:meth:`respilot.pipeline.intent.PinchIntent.hold_distances_m`): two or three fingertips 1 cm from
         the thumb's have no room beside each other, touching it they do. Empty without the stage (the paper's
         projection holds every finger at d, fingertips overlapping as they may)."""
-        return dict(self._grasp_m)
+        return self._grasp_m
 
     def reset(self) -> None:
         """Forget the warm start (the next projection starts at its q_d)."""

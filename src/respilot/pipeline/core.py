@@ -108,8 +108,11 @@ class Pipeline:
         )
         self._safe_q = self.hand.clip(np.zeros(self.hand.n_joints))
         self.intent = intent
-        self._detour_fade = CommandFade() if intent is None and projector.separation is not None else None
-        """Without the intent (which fades its own), the end of a self-collision detour is still faded."""
+        self._fade: CommandFade | None = intent.fade if intent is not None else None
+        """The fade after the projection: the intent's (releases and detours), or with the self-collision stage and no
+        intent one for the end of a detour alone."""
+        if self._fade is None and projector.separation is not None:
+            self._fade = CommandFade()
 
     @property
     def last_safe_q(self) -> NDArray[np.float64]:
@@ -122,17 +125,14 @@ class Pipeline:
         self.toggles.reset()
         if self.intent is not None:
             self.intent.reset()
-        if self._detour_fade is not None:
-            self._detour_fade.reset()
+        if self._fade is not None:
+            self._fade.reset()
         self._safe_q = self.hand.clip(np.zeros(self.hand.n_joints))
 
-    def _robot_gaps_m(self, fingers: frozenset[str]) -> dict[str, float]:
-        """Each finger's fingertip distance from the thumb tip in the last command [m]."""
-        if not fingers:
-            return {}
+    def _robot_gap_m(self, finger: str) -> float:
+        """The finger's fingertip distance from the thumb tip in the last command [m] (asked for when it engages)."""
         positions = self.hand.keypoint_positions(self._safe_q)
-        thumb = positions[self.hand.fingertips["thumb"]]
-        return {f: float(np.linalg.norm(positions[self.hand.fingertips[f]] - thumb)) for f in fingers}
+        return float(np.linalg.norm(positions[self.hand.fingertips[finger]] - positions[self.hand.fingertips["thumb"]]))
 
     def compute_desired_q(self, frame: HandFrame, toggle_events: Iterable[ToggleEvent] = ()) -> PipelineResult:
         """Run Algorithm 2 on one frame; never raises for what a stage does (the result says what went wrong)."""
@@ -166,22 +166,18 @@ class Pipeline:
             distances = None
             if self.intent is not None:
                 distances = self.intent.hold_distances_m(
-                    self.projector.config.distance_m, self.projector.grasp_distances_m, self._robot_gaps_m(constrained)
+                    self.projector.config.distance_m, self.projector.grasp_distances_m, self._robot_gap_m
                 )
             projected = self.projector.project(q_d, constrained, distances)
             residual_m = projected.residual_m
             if projected.status not in _OK and status in _OK:
                 status, message = projected.status, f"constraints: {projected.message or projected.status}"
             q_c = projected.q
-            if self.intent is not None or self._detour_fade is not None:
+            if self._fade is not None:
                 projector, pinching, previous = self.projector, constrained, self._safe_q
                 clear = None if projector.separation is None else (lambda q: projector.keep_clear(q, pinching, previous))
                 detour = projected.separated_pairs > 0
-                lower, upper = self.hand.lower_rad, self.hand.upper_rad
-                if self.intent is not None:
-                    q_c = self.intent.fade.apply(q_d, q_c, lower, upper, clear, detour)
-                elif self._detour_fade is not None:
-                    q_c = self._detour_fade.apply(q_d, q_c, lower, upper, clear, detour)
+                q_c = self._fade.apply(q_d, q_c, self.hand.lower_rad, self.hand.upper_rad, clear, detour)
         except Exception as error:  # any stage, any exception: hold the last safe command and say why
             q_c, status = self._safe_q, Status.HELD
             message = f"{stage}: {type(error).__name__} at frame t={frame.timestamp_s:.3f} s: {error}"

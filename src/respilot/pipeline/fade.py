@@ -21,7 +21,7 @@ alone fades only the end of a detour (a pedal press acts at once, as in the pape
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 
 import numpy as np
 from numpy.typing import NDArray
@@ -113,24 +113,27 @@ class DistanceRamp:
             raise InvalidInputError(f"a ramp needs at least 1 frame, got {frames}")
         self.frames = frames
         self._ramps: dict[str, tuple[float, float, int]] = {}  # finger -> (from, to, frames left)
-        self._held: dict[str, float] = {}
 
     def reset(self) -> None:
-        self._ramps, self._held = {}, {}
+        self._ramps = {}
 
-    def distances_m(self, targets_m: dict[str, float], current_m: dict[str, float]) -> dict[str, float]:
+    def distances_m(self, targets_m: Mapping[str, float], gap_m: Callable[[str], float]) -> dict[str, float]:
         """This frame's distance [m] for each finger of ``targets_m`` (its target); a finger new to the targets starts
-        from ``current_m`` (its gap in the last command; the target itself when not given)."""
+        from ``gap_m(finger)`` (its gap in the last command, asked for only then)."""
         out: dict[str, float] = {}
+        ramps: dict[str, tuple[float, float, int]] = {}
         for finger, target in targets_m.items():
             ramp = self._ramps.get(finger)
-            if ramp is None or ramp[1] != target:
-                start = self._held.get(finger, current_m.get(finger, target))
-                ramp = (start, target, self.frames)
-            start, target, left = ramp
-            left = max(left - 1, 0)
-            out[finger] = target + (start - target) * left / self.frames
-            self._ramps[finger] = (start, target, left)
-        self._ramps = {f: r for f, r in self._ramps.items() if f in targets_m}
-        self._held = out
-        return dict(out)
+            if ramp is None:
+                ramp = (gap_m(finger), target, self.frames)
+            elif ramp[1] != target:
+                ramp = (self._value(ramp), target, self.frames)  # from where it is held now
+            start, _, left = ramp
+            ramps[finger] = (start, target, max(left - 1, 0))
+            out[finger] = self._value(ramps[finger])
+        self._ramps = ramps
+        return out
+
+    def _value(self, ramp: tuple[float, float, int]) -> float:
+        start, target, left = ramp
+        return target + (start - target) * left / self.frames

@@ -39,7 +39,7 @@ output (:attr:`PinchIntent.fade`).
 from __future__ import annotations
 
 import itertools
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -107,8 +107,9 @@ class PinchIntent:
         thresholds: each finger's band (fingers without one are never engaged by intent, only by presses).
         human: the human model for frames that carry only glove angles.
         still_m_s: gap rates up to this count as still.
-        blend_frames: frames over which q_c cross-fades when R_c changes (1: no blend).
-        max_intent: the most fingers intent engages at once (presses add more); default every finger. The
+        blend_frames: frames over which an engaging finger's distance ramps to d, and q_c fades after a release
+            (1: at once).
+        max_intent: the most fingers intent engages at once (presses add more); default 1, the nearest. The
             fingers that join the first are held at the grasp distance (:meth:`hold_distances_m`).
     """
 
@@ -192,15 +193,15 @@ class PinchIntent:
         """R_c in the order its fingers were engaged (the first is the pinch the others joined)."""
         return tuple(self._order)
 
-    def hold_distances_m(self, d_m: float, grasp_m: dict[str, float], gaps_m: dict[str, float]) -> dict[str, float]:
+    def hold_distances_m(self, d_m: float, grasp_m: Mapping[str, float], gap_m: Callable[[str], float]) -> dict[str, float]:
         """This frame's distance [m] to hold each finger of R_c at. The first engaged finger pinches at ``d_m``;
         fingers that join it are held at their ``grasp_m`` distance (the projection's
         :attr:`~respilot.constraints.ConstraintProjector.grasp_distances_m`, where the fingertip sphere touches the
         thumb's: they close round the thumb beside it, touching, as fingertips round an object between them do; d
-        when not given). A newly engaged finger starts at ``gaps_m`` (its robot fingertip's distance from the thumb
-        tip in the last command) and gets there over ``blend_frames`` frames (:class:`DistanceRamp`)."""
+        when not given). A newly engaged finger starts at ``gap_m(finger)`` (its robot fingertip's distance from the
+        thumb tip in the last command) and gets there over ``blend_frames`` frames (:class:`DistanceRamp`)."""
         targets = {f: (d_m if k == 0 else grasp_m.get(f, d_m)) for k, f in enumerate(self._order)}
-        return self._ramp.distances_m(targets, gaps_m)
+        return self._ramp.distances_m(targets, gap_m)
 
     def gaps_m(self) -> dict[str, float]:
         """Each finger's thumb-to-fingertip distance in the last frame [m] (fingers not measured yet left out)."""

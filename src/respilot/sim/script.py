@@ -28,7 +28,7 @@ from respilot.frames import HandFrame
 from respilot.glove import GLOVE_CHANNELS, HUMAN_RANGE_RAD, N_GLOVE_ANGLES
 from respilot.io.toggles import ToggleEvent
 
-__all__ = ["Keyframe", "OperatorScript", "PedalPress", "ScriptedOperatorSource", "blend", "pose"]
+__all__ = ["Keyframe", "OperatorScript", "PedalPress", "ScriptedOperatorSource", "blend", "pose", "shifted", "with_channels"]
 
 _CHANNEL = {name: i for i, name in enumerate(GLOVE_CHANNELS)}
 
@@ -47,11 +47,29 @@ def pose(base: str | None = None, **channels_deg: float) -> NDArray[np.float64]:
     angles = np.zeros(N_GLOVE_ANGLES)
     if base is not None:
         angles = np.array(_default_library().pose(base).human_angles_rad, dtype=np.float64)
+    return with_channels(angles, channels_deg)
+
+
+def with_channels(angles_rad: NDArray[np.float64], channels_deg: dict[str, float]) -> NDArray[np.float64]:
+    """``angles_rad`` (glove order) with some channels set to ``channels_deg`` [deg], within the human range."""
+    out = np.array(angles_rad, dtype=np.float64)
     for name, value in channels_deg.items():
-        if name not in _CHANNEL:
-            raise UnknownNameError("glove channel", name, GLOVE_CHANNELS)
-        angles[_CHANNEL[name]] = np.deg2rad(value)
-    return np.clip(angles, HUMAN_RANGE_RAD[:, 0], HUMAN_RANGE_RAD[:, 1])
+        out[_channel(name)] = np.deg2rad(value)
+    return np.clip(out, HUMAN_RANGE_RAD[:, 0], HUMAN_RANGE_RAD[:, 1])
+
+
+def shifted(angles_rad: NDArray[np.float64], delta_deg: dict[str, float]) -> NDArray[np.float64]:
+    """``angles_rad`` (glove order) with some channels changed by ``delta_deg`` [deg], within the human range."""
+    out = np.array(angles_rad, dtype=np.float64)
+    for name, value in delta_deg.items():
+        out[_channel(name)] += np.deg2rad(value)
+    return np.clip(out, HUMAN_RANGE_RAD[:, 0], HUMAN_RANGE_RAD[:, 1])
+
+
+def _channel(name: str) -> int:
+    if name not in _CHANNEL:
+        raise UnknownNameError("glove channel", name, GLOVE_CHANNELS)
+    return _CHANNEL[name]
 
 
 def blend(a: NDArray[np.float64], b: NDArray[np.float64], weight_b: float) -> NDArray[np.float64]:

@@ -74,10 +74,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from respilot.calibration.poses import load_pose_library
-from respilot.glove import GLOVE_CHANNELS, HUMAN_RANGE_RAD
 from respilot.hands.robot import RobotHand
 from respilot.sim.hand_model import Mounting
-from respilot.sim.script import OperatorScript, pose
+from respilot.sim.script import OperatorScript, pose, with_channels
 from respilot.sim.sink import TaskTrace
 from respilot.sim.tasks.base import Task, TaskScore, add_box, add_free_body, quat_rotate
 
@@ -147,14 +146,6 @@ def pinched(trace: TaskTrace) -> NDArray[np.bool_]:
     below = (touching & (local[..., 2] < 0)).any(axis=1)
     result: NDArray[np.bool_] = np.logical_and(above, below)
     return result
-
-
-def _set(angles_rad: NDArray[np.float64], channels_deg: dict[str, float]) -> NDArray[np.float64]:
-    """A pose with some glove channels set to ``channels_deg`` [deg]."""
-    out = np.array(angles_rad, dtype=np.float64)
-    for name, value in channels_deg.items():
-        out[GLOVE_CHANNELS.index(name)] = np.deg2rad(value)
-    return np.clip(out, HUMAN_RANGE_RAD[:, 0], HUMAN_RANGE_RAD[:, 1])
 
 
 SCRIPT_POSES_DEG: dict[str, dict[str, float]] = {
@@ -328,7 +319,7 @@ class CardTask(Task):
 
     def script(self) -> OperatorScript:
         base = pose("pinch_middle_far")
-        shape = {name: _set(base, channels) for name, channels in SCRIPT_POSES_DEG.items()}
+        shape = {name: with_channels(base, channels) for name, channels in SCRIPT_POSES_DEG.items()}
         steps = [
             (0.0, pose("flat"), "open hand"),
             (2.0, shape["above"], "middle over the card, thumb under the table's edge"),
