@@ -231,15 +231,15 @@ def test_the_end_of_a_detour_fades_out_and_waits_beside_the_obstacle() -> None:
     np.testing.assert_array_equal(intent.fade.apply(q_d, held, lower, upper, detour=True), held)
     np.testing.assert_allclose(intent.fade.apply(q_d, q_d, lower, upper), [0.3, 0.0])  # ... and let go: a quarter back
 
-    def clear(q: np.ndarray) -> np.ndarray:  # the straight way back is blocked below 0.25 for three more frames
+    def clear(q: np.ndarray) -> np.ndarray:  # the straight way back is blocked below 0.25 for 40 more frames (0.4 s)
         blocked[0] -= 1
         return np.array([max(q[0], 0.25), 0.0]) if blocked[0] >= 0 else q
 
-    blocked = [3]
-    path = [intent.fade.apply(q_d, q_d, lower, upper, clear) for _ in range(7)]
+    blocked = [40]
+    path = [intent.fade.apply(q_d, q_d, lower, upper, clear) for _ in range(44)]
     x = [float(q[0]) for q in path]
-    assert x[:3] == pytest.approx([0.25, 0.25, 0.25])  # waits beside the obstacle without counting down ...
-    assert x[3] == pytest.approx(0.25 * 2 / 3) and x[4] == pytest.approx(0.25 / 3) and x[5] == 0.0  # ... then fades on
+    assert x[:40] == pytest.approx([0.25] * 40)  # waits beside the obstacle, however long, without counting down ...
+    assert x[40] == pytest.approx(0.25 * 2 / 3) and x[41] == pytest.approx(0.25 / 3) and x[42] == 0.0  # ... then fades on
     assert max(abs(b - a) for a, b in itertools.pairwise([0.3, *x])) < 0.1  # no step
 
 

@@ -12,8 +12,8 @@ stage stops holding two links apart (the detour ends). Two mechanisms, each over
   needs. A faded configuration that brings links together is moved apart by ``clear`` (the projection's
   :meth:`~respilot.constraints.ConstraintProjector.keep_clear`) and the fade goes on from there. The fade out of a
   detour waits while it has to be moved apart (the operator's hand went through where the robot's fingers cannot:
-  the command waits beside the obstacle), for at most :data:`DETOUR_PATIENCE` times N frames; a fade after a
-  release always ends on time.
+  the command waits beside the obstacle, as a real finger would, until the straight way on is clear: the
+  operator's hand came back); a fade after a release always ends on time.
 
 The pinch intent uses both (:mod:`respilot.pipeline.intent`); a pipeline whose R_c comes from pedals and keys
 alone fades only the end of a detour (a pedal press acts at once, as in the paper).
@@ -28,11 +28,7 @@ from numpy.typing import NDArray
 
 from respilot.errors import InvalidInputError
 
-__all__ = ["DETOUR_PATIENCE", "CommandFade", "DistanceRamp"]
-
-DETOUR_PATIENCE = 4
-"""The fade out of the projection's detour does not count down in a frame it had to be moved apart, for at most
-this many times the fade's frames."""
+__all__ = ["CommandFade", "DistanceRamp"]
 
 
 class CommandFade:
@@ -47,7 +43,7 @@ class CommandFade:
     def reset(self) -> None:
         """No fade in progress and no last output (the next frame passes through)."""
         self._last_offset: NDArray[np.float64] | None = None
-        self._left = self._used = 0
+        self._left = 0
         self._patient = self._detour = False
 
     @property
@@ -59,7 +55,7 @@ class CommandFade:
         """Fade from the last output over the next ``frames`` frames (R_c changed; nothing to fade from on the
         first frame)."""
         self._left = self.frames if self._last_offset is not None else 0
-        self._used, self._patient = 0, False
+        self._patient = False
 
     def apply(
         self,
@@ -79,7 +75,7 @@ class CommandFade:
         offset = q_c - q_d
         out = q_c
         if self._detour and not detour and self._left == 0 and self._last_offset is not None:
-            self._left, self._used, self._patient = self.frames, 0, True
+            self._left, self._patient = self.frames, True
         self._detour = detour
         if self._left > 1 and self._last_offset is not None:
             share = 1.0 / self._left
@@ -88,8 +84,7 @@ class CommandFade:
             if clear is not None:
                 cleared = clear(out)
                 moved, out = not np.array_equal(cleared, out), cleared
-            self._used += 1
-            if not (moved and self._patient and self._used < DETOUR_PATIENCE * self.frames):
+            if not (moved and self._patient):  # the end of a detour waits while its way on is blocked
                 self._left -= 1
         else:
             self._left = 0
