@@ -153,9 +153,19 @@ def _box(client: Any, points_world_m: np.ndarray, pad_px: int, shape: tuple[int,
     return rows, columns
 
 
-def _changed(a: np.ndarray, b: np.ndarray, box: tuple[slice, slice]) -> float:
-    """Fraction of the box's pixels that changed visibly."""
-    diff = np.abs(a[box].astype(int) - b[box].astype(int)).sum(axis=-1)
+def _changed(a: np.ndarray, b: np.ndarray, box: tuple[slice, slice], block_px: int = 1) -> float:
+    """Fraction of the box's pixels (or ``block_px``-square blocks of them, averaged) that changed visibly.
+
+    Blocks make the measure blind to how sharply a shape is drawn: on a slow machine the page lowers its render
+    resolution, which softens every edge (about 5 % of a still hand's pixels change), while a hand that moved by
+    a few pixels still changes about a third of its 8 px blocks."""
+
+    def blocks(image: np.ndarray) -> np.ndarray:
+        x = image[box].astype(float)
+        rows, columns = (x.shape[0] // block_px) * block_px, (x.shape[1] // block_px) * block_px
+        return x[:rows, :columns].reshape(rows // block_px, block_px, columns // block_px, block_px, -1).mean(axis=(1, 3))
+
+    diff = np.abs(blocks(a) - blocks(b)).sum(axis=-1)
     return float((diff > 40).mean())
 
 
@@ -202,7 +212,7 @@ def test_the_page_shows_both_hands_and_follows_the_loop(hand: RobotHand, view: L
         return image if _changed(before, image, robot_box) > 0.03 else None
 
     after = _wait(robot_moved, "the robot to move")
-    assert _changed(before, after, human_box) < 0.002, "the operator did not change"
+    assert _changed(before, after, human_box, block_px=8) < 0.01, "the operator did not change"
 
     # an index pinch with the index constrained: orange tips on both hands, R_c and timings in the panel
     _run_loop(hand, view, _frames(np.asarray(pinch_pose("index"))), constrained=("index",))
