@@ -8,6 +8,7 @@ import pytest
 pytest.importorskip("mujoco")
 
 from respilot.calibration.model import Calibration
+from respilot.hands.collision import SelfCollisionModel
 from respilot.hands.robot import RobotHand
 from respilot.sim.run import TaskRun, build_task_simulation, run_task, task_calibration, task_pipeline
 from respilot.sim.sink import TaskTrace
@@ -158,6 +159,28 @@ def test_scripted_resgp_run_scores_as_measured(resgp_run: TaskRun) -> None:
     assert np.rad2deg(state["tilt_rad"][-1]) < 30.0  # and ends upright
     assert state["quadpod"][-1] and not state["palm_supports"][-1]
     assert state["clearance_m"][-1] > 0.01  # lifted well clear of the palm, not just past the 2 mm tolerance
+
+
+def test_the_pedal_quadpod_is_commanded_through_crossed_fingers(allegro: RobotHand, resgp_run: TaskRun) -> None:
+    """Why P-to-Q drops with pinch intent (docs/simulation.md): at the end of the pedal run the command drives the
+    index into the middle finger and the middle into the ring, by far more than the self-collision stage of
+    ``resgp_intent`` lets through, while in the physics the handle keeps the fingers apart."""
+    model = SelfCollisionModel(allegro)
+    trace = resgp_run.trace
+    constrained = [f for f, on in zip(trace.fingers, trace.constrained[-1], strict=True) if on]
+    assert set(constrained) == {"index", "middle", "ring"}
+
+    def deepest_m(q: np.ndarray) -> dict[frozenset[str], float]:
+        depths: dict[frozenset[str], float] = {}
+        for contact in model.contacts(q, pinching=constrained):
+            pair = frozenset(contact.groups)
+            depths[pair] = max(depths.get(pair, 0.0), contact.depth_m)
+        return depths
+
+    commanded = deepest_m(np.asarray(trace.q_c[-1]))
+    assert commanded[frozenset({"index", "middle"})] > 0.015  # measured 20 mm
+    assert commanded[frozenset({"middle", "ring"})] > 0.010  # measured 17 mm
+    assert max(deepest_m(np.asarray(trace.q_sim[-1])).values(), default=0.0) < 0.002  # the links only meet
 
 
 @pytest.mark.parametrize("offset_m", [(0.003, 0.0), (0.0, -0.003)])
