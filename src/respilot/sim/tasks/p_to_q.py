@@ -63,6 +63,12 @@ the screwdriver was put down: moved by up to 3 mm along or across the finger (a 
 14.24 s; 6 mm along the finger toward the wrist and 6 mm toward the ring side still score 1, 6 mm toward
 the fingertips 0.5 (tilted 30 deg) and 6 mm toward the thumb side 0. The script was not adjusted for any
 baseline.
+
+The quadpod is commanded through crossed fingers: at the end of the Res-GP run q_c drives the index 20 mm into
+the middle finger and the middle 17 mm into the ring (each constraint pulls its tip toward the same thumb point,
+and the handle stops the tips); in the physics the links only meet. That is why ``resgp_intent``, whose
+self-collision stage keeps q_c's links apart, does not close it (``docs/simulation.md``, "Pinch intent in place of
+pedals").
 """
 
 from __future__ import annotations
