@@ -177,10 +177,10 @@ def test_the_pedal_quadpod_is_commanded_through_crossed_fingers(allegro: RobotHa
             depths[pair] = max(depths.get(pair, 0.0), contact.depth_m)
         return depths
 
-    commanded = deepest_m(np.asarray(trace.q_c[-1]))
+    commanded = deepest_m(trace.q_c[-1])
     assert commanded[frozenset({"index", "middle"})] > 0.015  # measured 20 mm
     assert commanded[frozenset({"middle", "ring"})] > 0.010  # measured 17 mm
-    assert max(deepest_m(np.asarray(trace.q_sim[-1])).values(), default=0.0) < 0.002  # the links only meet
+    assert max(deepest_m(trace.q_sim[-1]).values(), default=0.0) < 0.002  # the links only meet
 
 
 @pytest.mark.parametrize("offset_m", [(0.003, 0.0), (0.0, -0.003)])

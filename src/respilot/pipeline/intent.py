@@ -3,7 +3,7 @@
 Where it sits: the first stage of Algorithm 2 (:class:`respilot.pipeline.core.Pipeline` with ``intent=``).
 Per frame it reads the human thumb-to-fingertip distances (the frame's keypoints, or the human model of
 its glove angles), folds in the explicit toggle events of that frame and returns R_c with a reason per
-finger; after the projection, :meth:`PinchIntent.blend` cross-fades q_c between the old and the new R_c.
+finger; after the projection the pipeline applies :attr:`PinchIntent.fade` (q_c cross-faded after a release).
 
 Per finger (index, middle, ring) a small state machine:
 
