@@ -13,7 +13,7 @@
     respilot evaluate qualitative [--out PNG] [--style auto|render|sticks]
     respilot evaluate tasks [--out DIR] [--methods ...] [--tasks ...] [--video mp4|png|none]
     respilot evaluate filters [--out DIR] [--method hkvm|resgp]
-    respilot evaluate fidelity [--out DIR] [--methods ...] [--recording REC --calibration FILE]
+    respilot evaluate fidelity [--out DIR] [--methods ...] [--recording REC --calibration FILE] [--keypoint-noise-mm MM]
     respilot evaluate continuity [--presets hkvm_plain hkvm] [--operators N]
     respilot export RUN.mcap [--out RUN.h5]
     respilot replay SESSION.npz [--robot NAME] [--connect ENDPOINT]    (then: teleop --source zenoh --duration S)

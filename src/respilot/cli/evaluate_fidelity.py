@@ -19,10 +19,12 @@ from respilot.errors import ConfigError
 def run_fidelity(args: argparse.Namespace) -> int:
     from respilot.evaluation.fidelity import (
         SAFE_SUFFIX,
+        FidelitySequence,
         evaluate_fidelity,
         operator_sequence,
         recording_sequence,
         summary_line,
+        with_tracking_noise,
     )
     from respilot.evaluation.fidelity_report import label, write_fidelity_report
     from respilot.evaluation.operators import paper_operators
@@ -43,10 +45,15 @@ def run_fidelity(args: argparse.Namespace) -> int:
         raise ConfigError(f"methods {', '.join(learned)} need each recording's calibration (--calibration, one per --recording)")
     if args.passes < 1:
         raise ConfigError(f"--passes must be at least 1, got {args.passes}")
-    sequences = []
+    if not args.keypoint_noise_mm >= 0.0 or args.keypoint_noise_mm > 50.0:
+        raise ConfigError(f"--keypoint-noise-mm must be between 0 and 50 mm, got {args.keypoint_noise_mm}")
+    sequences: list[FidelitySequence] = []
     for profile in paper_operators(seed=args.seed)[: args.operators]:
         say(f"{profile.name}: {'calibrating and ' if learned else ''}generating the sweep")
-        sequences.append(operator_sequence(profile, hand, passes=args.passes, calibrate=bool(learned)))
+        sequence = operator_sequence(profile, hand, passes=args.passes, calibrate=bool(learned))
+        if args.keypoint_noise_mm > 0.0:
+            sequence = with_tracking_noise(sequence, 1e-3 * args.keypoint_noise_mm, seed=args.seed + len(sequences))
+        sequences.append(sequence)
     for k, recording in enumerate(recordings):
         sequences.append(
             recording_sequence(
@@ -98,7 +105,16 @@ def register_fidelity(evaluations: argparse._SubParsersAction) -> None:  # type:
         help="how many of the five synthetic operators (default 5; 0: recordings only)",
     )
     fidelity.add_argument("--passes", type=int, default=3, help="passes of each operator's sweep (default 3)")
-    fidelity.add_argument("--seed", type=int, default=0, help="operator seed")
+    fidelity.add_argument("--seed", type=int, default=0, help="operator seed (and tracking-noise seed)")
+    fidelity.add_argument(
+        "--keypoint-noise-mm",
+        type=float,
+        default=0.0,
+        metavar="MM",
+        help="the synthetic operators as a camera would report them: keypoints only, with Gaussian noise of this "
+        "standard deviation on each coordinate, glove angles derived from them; the metrics read the clean hand "
+        "(default 0: the sweeps as they are)",
+    )
     fidelity.add_argument("--out", type=Path, default=Path("build/fidelity"), help="output folder (default build/fidelity)")
     fidelity.add_argument(
         "--recording", type=Path, action="append", help="an operator recording (.npz or .npy, as for retarget); repeatable"

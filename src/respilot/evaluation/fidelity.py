@@ -6,7 +6,8 @@ nothing toggled: the baselines and Res-GP as they are; a method with its own pin
 up through each result's R_c) -> q_c per frame -> the robot's tip keypoints and collision proxies ->
 :mod:`~respilot.evaluation.fidelity_metrics` and :mod:`~respilot.hands.collision`.
 Sequences are the synthetic operators' workspace sweeps (which pinch each finger near and far from the
-palm) and, optionally, real recordings.
+palm) and, optionally, real recordings; :func:`with_tracking_noise` turns a sweep into what a camera would report
+(noisy keypoints only), the metrics still reading the clean hand.
 """
 
 from __future__ import annotations
@@ -41,6 +42,7 @@ from respilot.hands.collision import SelfCollisionModel
 from respilot.hands.robot import RobotHand
 from respilot.optim.report import Status
 from respilot.pipeline.core import Pipeline
+from respilot.retarget.base import glove_angles_of
 
 DEFAULT_METHODS: tuple[str, ...] = ("hkvm", "dexpilot", "resgp", "resgp_intent")
 SAFE_SUFFIX = "_safe"
@@ -58,6 +60,11 @@ class FidelitySequence:
     frames: list[HandFrame]
     calibration: Calibration | None = None
     skipped_frames: int = 0
+    truth_keypoints_m: NDArray[np.float64] | None = None
+    """(T, 21, 3) the operator's keypoints [m, palm frame] before tracking noise, which the pinch metrics then read;
+    None: the frames' own."""
+    keypoint_noise_m: float = 0.0
+    """The tracking noise added to the frames' keypoints (:func:`with_tracking_noise`) [m, per coordinate]."""
 
 
 @dataclass
@@ -89,6 +96,24 @@ def operator_sequence(profile: OperatorProfile, hand: RobotHand, *, passes: int 
     keypoints = profile.operator.hand.keypoints(angles)
     frames = [HandFrame(float(t), a, k) for t, a, k in zip(t_s, angles, keypoints, strict=True)]
     return FidelitySequence(profile.name, frames, calibration)
+
+
+def with_tracking_noise(sequence: FidelitySequence, noise_m: float, *, seed: int = 0) -> FidelitySequence:
+    """``sequence`` as a camera would report it: keypoints only (no glove angles: a method that reads them derives
+    them from the keypoints by the inverse human model, as in a live camera run), each coordinate of each keypoint
+    with independent Gaussian noise of standard deviation ``noise_m`` [m], expressed again in the palm frame (whose
+    estimate from the wrist and knuckles the noise moves too). The clean keypoints stay the metrics' truth
+    (``truth_keypoints_m``).
+
+    Raises:
+        InvalidInputError: a negative or non-finite ``noise_m``.
+    """
+    if not np.isfinite(noise_m) or noise_m < 0.0:
+        raise InvalidInputError(f"the tracking noise must be a finite length >= 0 m, got {noise_m}")
+    clean = np.stack([_keypoints(frame) for frame in sequence.frames])
+    noisy = clean + np.random.default_rng(seed).normal(0.0, noise_m, clean.shape)
+    frames = [HandFrame.from_keypoints(points, frame.timestamp_s) for points, frame in zip(noisy, sequence.frames, strict=True)]
+    return dataclasses.replace(sequence, frames=frames, truth_keypoints_m=clean, keypoint_noise_m=float(noise_m))
 
 
 def recording_sequence(
@@ -127,12 +152,20 @@ def recording_sequence(
     return FidelitySequence(label, frames, loaded, skipped)
 
 
-def run_pipeline(pipeline: Pipeline, frames: Sequence[HandFrame], collision: SelfCollisionModel | None = None) -> Trace:
-    """Every frame through ``pipeline`` in order (fresh warm starts); the gaps, R_c and collisions per frame."""
+def run_pipeline(
+    pipeline: Pipeline,
+    frames: Sequence[HandFrame],
+    collision: SelfCollisionModel | None = None,
+    truth_keypoints_m: NDArray[np.float64] | None = None,
+) -> Trace:
+    """Every frame through ``pipeline`` in order (fresh warm starts); the gaps, R_c and collisions per frame. The
+    operator's gaps come from ``truth_keypoints_m`` when given (frames with tracking noise), else from the frames."""
     hand = pipeline.hand
     tips = [hand.fingertips[finger] for finger in ("thumb", *PINCH_FINGERS)]
     pipeline.reset()
-    keypoints = np.stack([_keypoints(frame) for frame in frames])
+    keypoints = np.stack([_keypoints(frame) for frame in frames]) if truth_keypoints_m is None else truth_keypoints_m
+    if len(keypoints) != len(frames):
+        raise InvalidInputError(f"{len(keypoints)} truth keypoint rows for {len(frames)} frames")
     human = human_gaps_m(keypoints)
     q_rows, engaged_rows, tip_rows, collisions = [], [], [], []
     held, depths_m, projection_ms, separated = 0, [], [], []
@@ -215,7 +248,7 @@ def evaluate_fidelity(
     traces: list[dict[str, Trace]] = []
     stage: dict[str, tuple[list[float], list[bool]]] = {method: ([], []) for method in methods}
     for index, sequence in enumerate(sequences):
-        angles = np.stack([_angles(frame) for frame in sequence.frames])
+        angles = np.stack([glove_angles_of(frame) for frame in sequence.frames])  # Joint's range
         results: dict[str, Any] = {}
         kept: dict[str, Trace] = {}
         for method in methods:
@@ -233,7 +266,7 @@ def evaluate_fidelity(
             if base != method:
                 constraint = dataclasses.replace(constraint, self_collision_margin_m=SAFE_MARGIN_M)
             pipeline = build_pipeline(retargeter, constraint=constraint, intent=intent)
-            trace = run_pipeline(pipeline, sequence.frames, collision)
+            trace = run_pipeline(pipeline, sequence.frames, collision, sequence.truth_keypoints_m)
             stage[method][0].extend(trace.projection_ms)
             stage[method][1].extend(trace.separated)
             metrics = trace_metrics(trace)
@@ -243,7 +276,13 @@ def evaluate_fidelity(
                 kept[method] = trace
             say(f"  {sequence.name} {method:<9} {summary_line(metrics)}")
         per_sequence.append(
-            {"name": sequence.name, "frames": len(sequence.frames), "skipped_frames": sequence.skipped_frames, "results": results}
+            {
+                "name": sequence.name,
+                "frames": len(sequence.frames),
+                "skipped_frames": sequence.skipped_frames,
+                "keypoint_noise_mm": 1e3 * sequence.keypoint_noise_m,
+                "results": results,
+            }
         )
         if kept:
             traces.append(kept)
@@ -291,9 +330,3 @@ def _keypoints(frame: HandFrame) -> NDArray[np.float64]:
     if frame.keypoints_palm_m is None:
         raise InvalidInputError(f"frame t={frame.timestamp_s:.3f} s has no keypoints (the pinch metrics need them)")
     return frame.keypoints_palm_m
-
-
-def _angles(frame: HandFrame) -> NDArray[np.float64]:
-    if frame.glove_angles_rad is None:
-        raise InvalidInputError(f"frame t={frame.timestamp_s:.3f} s has no glove angles")
-    return frame.glove_angles_rad

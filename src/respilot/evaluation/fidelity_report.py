@@ -65,7 +65,7 @@ def markdown_table(evaluation: dict[str, Any]) -> str:
     lines += [
         "",
         f"Sequences: {names}; {first['frames']} frames, {first['pinch_frames']} pinch frames (thumb to index, middle or "
-        f"ring tip < {1e3 * PINCH_M:.0f} mm) in {first['pinches']} pinches.",
+        f"ring tip < {1e3 * PINCH_M:.0f} mm) in {first['pinches']} pinches.{_noise_note(evaluation['sequences'])}",
         "",
         "| method | " + " | ".join(f"contact ({finger})" for finger in PINCH_FINGERS) + " | most frequent colliding pair |",
         "|" + "---|" * (len(PINCH_FINGERS) + 2),
@@ -76,6 +76,17 @@ def markdown_table(evaluation: dict[str, Any]) -> str:
         top = next(iter(pairs.items()), None)
         lines.append(f"| {label(method)} | " + " | ".join(cells) + f" | {f'{top[0]} ({top[1]})' if top else '-'} |")
     return "\n".join(lines)
+
+
+def _noise_note(sequences: list[dict[str, Any]]) -> str:
+    noisy = sorted({entry.get("keypoint_noise_mm", 0.0) for entry in sequences} - {0.0})
+    if not noisy:
+        return ""
+    levels = ", ".join(f"{level:g}" for level in noisy)
+    return (
+        f" The methods read keypoints only, with {levels} mm of tracking noise per coordinate, as from a camera (glove "
+        "angles, where a method needs them, derived from those); the operator's gaps above are the clean hand's."
+    )
 
 
 def _clean(value: Any) -> Any:

@@ -5,7 +5,8 @@
 with q_base from any base retargeter (HKVM in the paper; DexPilot or IK work the same way), rows_f the
 residual model's output for finger f at the operator's digit angles (:class:`~respilot.residual.ResidualModel`:
 a GP per finger for Res-GP, an MLP per finger for Res-NN) and a() the per-row atan2. Frames that carry only
-keypoints get their glove angles from the inverse human model. With anchors (a warm-started base and
+keypoints get their glove angles from the inverse human model, low-passed
+(:mod:`respilot.retarget.derived_angles`: the inverse amplifies tracking noise). With anchors (a warm-started base and
 :mod:`respilot.retarget.anchors`) the base is kept in the basin each calibration pose was labelled in.
 In the data path: HandFrame -> base -> residual -> q_d (then constraints and the filter).
 """
@@ -22,7 +23,8 @@ from respilot.errors import ConfigError
 from respilot.frames import HandFrame
 from respilot.residual.model import ResidualModel
 from respilot.retarget.anchors import AnchorCheck, BasinAnchors
-from respilot.retarget.base import Retargeter, RetargetResult, Status, WarmStartedRetargeter, glove_angles_of
+from respilot.retarget.base import Retargeter, RetargetResult, Status, WarmStartedRetargeter
+from respilot.retarget.derived_angles import DERIVED_ANGLE_CUTOFF_HZ, DerivedAngleFilter
 
 __all__ = ["ResidualRetargeter"]
 
@@ -38,6 +40,8 @@ class ResidualRetargeter(Retargeter):
         anchors: the calibration poses and their base configurations (needs a warm-started base), or None.
         anchor_options: how the anchoring checks (default :class:`~respilot.config.AnchorOptions`).
         config: the settings this retargeter was built from (kept for reference).
+        derived_angle_cutoff_hz: the low-pass on glove angles derived from keypoints (frames without glove angles)
+            [Hz], or None for none (:mod:`respilot.retarget.derived_angles`).
     """
 
     needs_glove_angles = True
@@ -50,8 +54,10 @@ class ResidualRetargeter(Retargeter):
         anchors: BasinAnchors | None = None,
         anchor_options: AnchorOptions | None = None,
         config: object = None,
+        derived_angle_cutoff_hz: float | None = DERIVED_ANGLE_CUTOFF_HZ,
     ) -> None:
         super().__init__(base.hand, config)
+        self.derived_angles = DerivedAngleFilter(derived_angle_cutoff_hz)
         self.base = base
         self.residual = residual
         self.human_hand = base.human_hand
@@ -80,6 +86,7 @@ class ResidualRetargeter(Retargeter):
 
     def reset(self) -> None:
         self.base.reset()
+        self.derived_angles.reset()
         if self.anchoring is not None:
             self.anchoring.reset()
         self._q_previous = self.hand.clip(np.zeros(self.hand.n_joints))
@@ -94,7 +101,7 @@ class ResidualRetargeter(Retargeter):
 
     def retarget(self, frame: HandFrame) -> RetargetResult:
         start = time.perf_counter()
-        angles = glove_angles_of(frame)
+        angles = self.derived_angles.angles(frame)
         after_angles = time.perf_counter()
         base = self.base.retarget(frame)
         if self.anchoring is not None:
