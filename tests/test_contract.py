@@ -19,6 +19,8 @@ from respilot.frames import HandFrame
 from respilot.hands.human import HumanHand
 from respilot.hands.robot import RobotHand
 from respilot.retarget.base import Retargeter, Status, WarmStartedRetargeter
+from respilot.retarget.derived_angles import DerivedAngleFilter
+from respilot.retarget.residual import ResidualRetargeter
 
 METHODS = ("joint", "ik", "hkvm", "dexpilot", "nn", "gp", "resnn", "resgp", "resgp_dexpilot")
 FAST_EPOCHS = 200  # the contract is not about how well the networks fit
@@ -103,6 +105,8 @@ def test_keypoint_only_and_glove_only_frames(
     allegro: RobotHand, calibrations: dict[str, Calibration], method: str, frames: list[HandFrame]
 ) -> None:
     both, glove, points = (build(method, allegro, calibrations) for _ in range(3))
+    if isinstance(points, ResidualRetargeter):  # derived angles unfiltered: the camera low-pass is checked below
+        points.derived_angles = DerivedAngleFilter(None)
     for frame in frames[::10]:
         q_both = both.retarget(frame).q
         q_glove = glove.retarget(HandFrame(frame.timestamp_s, glove_angles_rad=frame.glove_angles_rad)).q
@@ -111,6 +115,14 @@ def test_keypoint_only_and_glove_only_frames(
             assert _inside(allegro, q)
             # the keypoints are the human model's for these angles, and the inverse model is exact: the same input
             np.testing.assert_allclose(q, q_both, atol=1e-6)
+    if isinstance(points, ResidualRetargeter):  # with the low-pass a held pose is reached within a second or two
+        camera, gloved = build(method, allegro, calibrations), build(method, allegro, calibrations)
+        q_camera, q_gloved = [], []
+        for k, frame in enumerate([frames[0]] + [frames[-1]] * 150):  # a jump to another pose, then held 1.5 s
+            q_camera.append(camera.retarget(HandFrame(0.01 * k, keypoints_palm_m=frame.keypoints_palm_m)).q)
+            q_gloved.append(gloved.retarget(HandFrame(0.01 * k, frame.glove_angles_rad, frame.keypoints_palm_m)).q)
+        assert np.abs(q_camera[1] - q_gloved[1]).max() > 0.01  # one frame after the jump the low-pass still lags
+        np.testing.assert_allclose(q_camera[-1], q_gloved[-1], atol=2e-3)
 
 
 def test_bad_input_is_refused_with_a_clear_error_or_held(
