@@ -58,9 +58,10 @@ class DerivedAngleFilter:
         if frame.glove_angles_rad is not None or self.cutoff_hz is None:
             return angles
         dt_s = frame.timestamp_s - self._time_s
+        if self._value is not None and dt_s == 0.0:  # the same instant again: the filtered value stands
+            return self._value.copy()
         if self._value is None or not 0.0 < dt_s <= RESTART_GAP_S:
-            if self._value is None or dt_s != 0.0:  # the same instant again keeps the filtered value
-                self._value = np.array(angles, dtype=np.float64)
+            self._value = np.array(angles, dtype=np.float64)
         else:
             self._value = self._value + (1.0 - math.exp(-2.0 * math.pi * self.cutoff_hz * dt_s)) * (angles - self._value)
         self._time_s = frame.timestamp_s

@@ -24,7 +24,7 @@ from respilot.frames import HandFrame
 from respilot.residual.model import ResidualModel
 from respilot.retarget.anchors import AnchorCheck, BasinAnchors
 from respilot.retarget.base import Retargeter, RetargetResult, Status, WarmStartedRetargeter
-from respilot.retarget.derived_angles import DERIVED_ANGLE_CUTOFF_HZ, DerivedAngleFilter
+from respilot.retarget.derived_angles import DerivedAngleFilter
 
 __all__ = ["ResidualRetargeter"]
 
@@ -40,8 +40,9 @@ class ResidualRetargeter(Retargeter):
         anchors: the calibration poses and their base configurations (needs a warm-started base), or None.
         anchor_options: how the anchoring checks (default :class:`~respilot.config.AnchorOptions`).
         config: the settings this retargeter was built from (kept for reference).
-        derived_angle_cutoff_hz: the low-pass on glove angles derived from keypoints (frames without glove angles)
-            [Hz], or None for none (:mod:`respilot.retarget.derived_angles`).
+
+    :attr:`derived_angles` gives the residual its angles: a glove's as they are, those derived from keypoints
+    low-passed (:mod:`respilot.retarget.derived_angles`; replace it with ``DerivedAngleFilter(None)`` for none).
     """
 
     needs_glove_angles = True
@@ -54,10 +55,9 @@ class ResidualRetargeter(Retargeter):
         anchors: BasinAnchors | None = None,
         anchor_options: AnchorOptions | None = None,
         config: object = None,
-        derived_angle_cutoff_hz: float | None = DERIVED_ANGLE_CUTOFF_HZ,
     ) -> None:
         super().__init__(base.hand, config)
-        self.derived_angles = DerivedAngleFilter(derived_angle_cutoff_hz)
+        self.derived_angles = DerivedAngleFilter()
         self.base = base
         self.residual = residual
         self.human_hand = base.human_hand
