@@ -15,7 +15,7 @@ from respilot.calibration.model import Calibration
 from respilot.calibration.operator import SyntheticOperator
 from respilot.calibration.poses import load_pose_library
 from respilot.errors import InvalidInputError, UnknownNameError
-from respilot.evaluation.fidelity import FidelitySequence, evaluate_fidelity
+from respilot.evaluation.fidelity import FidelitySequence, evaluate_fidelity, with_frame_rate
 from respilot.evaluation.fidelity_metrics import human_gaps_m
 from respilot.evaluation.operators import paper_operators
 from respilot.evaluation.sweep import workspace_sweep
@@ -107,8 +107,8 @@ def test_thresholds_from_the_calibration_pinch_poses(human: HumanHand) -> None:
         FingerThresholds(0.04, 0.03)
     with pytest.raises(UnknownNameError):
         PinchIntent({"pinky": BAND})
-    with pytest.raises(InvalidInputError, match="blend_frames"):
-        PinchIntent({"index": BAND}, blend_frames=0)
+    with pytest.raises(InvalidInputError, match="blend_s"):
+        PinchIntent({"index": BAND}, blend_s=0.0)
     with pytest.raises(InvalidInputError, match="finite"):
         default.update(HandFrame(0.0, None, np.full((21, 3), np.nan)))
 
@@ -205,7 +205,7 @@ def test_a_grasp_pipeline_holds_the_joined_finger_beside_the_pinch(allegro: Robo
 
 
 def test_a_release_fades_and_a_faded_configuration_in_the_way_is_moved_apart() -> None:
-    intent = PinchIntent({"index": BAND}, blend_frames=4)
+    intent = PinchIntent({"index": BAND}, blend_s=0.04)
     lower, upper, q_d = np.full(2, -1.0), np.full(2, 1.0), np.zeros(2)
     target = np.array([0.8, 0.0])  # the projection's answer while the index is engaged
     for k in range(3):
@@ -225,7 +225,7 @@ def test_a_release_fades_and_a_faded_configuration_in_the_way_is_moved_apart() -
 
 
 def test_the_end_of_a_detour_fades_out_and_waits_beside_the_obstacle() -> None:
-    intent = PinchIntent({"index": BAND}, blend_frames=4)
+    intent = PinchIntent({"index": BAND}, blend_s=0.04)
     lower, upper, q_d = np.full(2, -1.0), np.full(2, 1.0), np.zeros(2)
     held = np.array([0.4, 0.0])  # the projection held a finger aside (a detour) ...
     np.testing.assert_array_equal(intent.fade.apply(q_d, held, lower, upper, detour=True), held)
@@ -348,3 +348,18 @@ def test_teleop_from_a_recording_tells_the_intent(
     lines = [line for line in capsys.readouterr().err.splitlines() if "intent:" in line]  # status lines: stderr
     assert lines and "intent: index engaged (intent" in lines[0], lines
     assert any("intent: index released" in line for line in lines[1:]), lines  # the window's pinch opens again
+
+
+def test_an_engagement_takes_as_long_at_a_cameras_rate(allegro: RobotHand) -> None:
+    """The ramp to d lasts 40 ms by the timestamps: at 30 frames/s the fingertips touch one frame after the engaging
+    frame (frame-counted, the 4 frames took 133 ms, most of a short pinch), at 100 Hz three."""
+    frames, _ = _window(allegro)
+    tips = [allegro.fingertips["thumb"], allegro.fingertips["index"]]
+    for rate_hz, frames_to_d in ((30.0, 1), (100.0, 3)):
+        sampled = with_frame_rate(FidelitySequence("window", frames), rate_hz).frames
+        pipeline = build_pipeline(build_retargeter("hkvm", allegro), intent=PinchIntent.default())
+        results = [pipeline.compute_desired_q(frame) for frame in sampled]
+        on = next(k for k, r in enumerate(results) if "index" in r.constrained)
+        gaps = [float(np.linalg.norm(np.diff(allegro.keypoint_positions(r.q_c)[tips], axis=0))) for r in results]
+        assert gaps[on + frames_to_d - 1] > 0.0102  # still on the way ...
+        assert gaps[on + frames_to_d] == pytest.approx(0.01, abs=1e-4)  # ... and at the paper's 1 cm 40 ms on

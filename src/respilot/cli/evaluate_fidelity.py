@@ -18,12 +18,15 @@ from respilot.errors import ConfigError
 
 def run_fidelity(args: argparse.Namespace) -> int:
     from respilot.evaluation.fidelity import (
+        MAX_RATE_HZ,
+        MIN_RATE_HZ,
         SAFE_SUFFIX,
         FidelitySequence,
         evaluate_fidelity,
         operator_sequence,
         recording_sequence,
         summary_line,
+        with_frame_rate,
         with_tracking_noise,
     )
     from respilot.evaluation.fidelity_report import label, write_fidelity_report
@@ -47,10 +50,14 @@ def run_fidelity(args: argparse.Namespace) -> int:
         raise ConfigError(f"--passes must be at least 1, got {args.passes}")
     if not args.keypoint_noise_mm >= 0.0 or args.keypoint_noise_mm > 50.0:
         raise ConfigError(f"--keypoint-noise-mm must be between 0 and 50 mm, got {args.keypoint_noise_mm}")
+    if args.frame_rate_hz is not None and not MIN_RATE_HZ <= args.frame_rate_hz <= MAX_RATE_HZ:
+        raise ConfigError(f"--frame-rate-hz must be between {MIN_RATE_HZ:g} and {MAX_RATE_HZ:g} Hz, got {args.frame_rate_hz}")
     sequences: list[FidelitySequence] = []
     for profile in paper_operators(seed=args.seed)[: args.operators]:
         say(f"{profile.name}: {'calibrating and ' if learned else ''}generating the sweep")
         sequence = operator_sequence(profile, hand, passes=args.passes, calibrate=bool(learned))
+        if args.frame_rate_hz is not None:
+            sequence = with_frame_rate(sequence, args.frame_rate_hz)
         if args.keypoint_noise_mm > 0.0:
             sequence = with_tracking_noise(sequence, 1e-3 * args.keypoint_noise_mm, seed=args.seed + len(sequences))
         sequences.append(sequence)
@@ -114,6 +121,13 @@ def register_fidelity(evaluations: argparse._SubParsersAction) -> None:  # type:
         help="the synthetic operators as a camera would report them: keypoints only, with Gaussian noise of this "
         "standard deviation on each coordinate, glove angles derived from them; the metrics read the clean hand "
         "(default 0: the sweeps as they are)",
+    )
+    fidelity.add_argument(
+        "--frame-rate-hz",
+        type=float,
+        metavar="HZ",
+        help="the synthetic operators sampled at this rate (10-1000 Hz; 30: a camera, 120: a glove; default: the "
+        "sweeps' 100 Hz); a flip stays a step over 0.5 rad in one frame",
     )
     fidelity.add_argument("--out", type=Path, default=Path("build/fidelity"), help="output folder (default build/fidelity)")
     fidelity.add_argument(

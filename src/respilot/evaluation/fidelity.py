@@ -6,8 +6,9 @@ nothing toggled: the baselines and Res-GP as they are; a method with its own pin
 up through each result's R_c) -> q_c per frame -> the robot's tip keypoints and collision proxies ->
 :mod:`~respilot.evaluation.fidelity_metrics` and :mod:`~respilot.hands.collision`.
 Sequences are the synthetic operators' workspace sweeps (which pinch each finger near and far from the
-palm) and, optionally, real recordings; :func:`with_tracking_noise` turns a sweep into what a camera would report
-(noisy keypoints only), the metrics still reading the clean hand.
+palm) and, optionally, real recordings; :func:`with_frame_rate` resamples a sweep (a camera's 30 frames/s, a glove's
+120), :func:`with_tracking_noise` turns it into what a camera would report (noisy keypoints only), the metrics still
+reading the clean hand.
 """
 
 from __future__ import annotations
@@ -65,6 +66,8 @@ class FidelitySequence:
     None: the frames' own."""
     keypoint_noise_m: float = 0.0
     """The tracking noise added to the frames' keypoints (:func:`with_tracking_noise`) [m, per coordinate]."""
+    frame_rate_hz: float | None = None
+    """The rate the frames were resampled to (:func:`with_frame_rate`) [Hz]; None: as generated or recorded."""
 
 
 @dataclass
@@ -96,6 +99,40 @@ def operator_sequence(profile: OperatorProfile, hand: RobotHand, *, passes: int 
     keypoints = profile.operator.hand.keypoints(angles)
     frames = [HandFrame(float(t), a, k) for t, a, k in zip(t_s, angles, keypoints, strict=True)]
     return FidelitySequence(profile.name, frames, calibration)
+
+
+MIN_RATE_HZ, MAX_RATE_HZ = 10.0, 1000.0
+
+
+def with_frame_rate(sequence: FidelitySequence, rate_hz: float) -> FidelitySequence:
+    """``sequence`` sampled at ``rate_hz`` [Hz] over the same span: each frame's glove angles and keypoints
+    interpolated linearly in time between the two frames around it (the sweeps are generated at 100 Hz; a 10 ms
+    interval moves a fingertip well under a millimetre at the sweeps' speeds), frame i at ``t_0 + i / rate_hz``.
+
+    Resample before adding tracking noise (:func:`with_tracking_noise`): the truth the metrics read is the frames'.
+
+    Raises:
+        InvalidInputError: a rate outside 10-1000 Hz, frames without glove angles or keypoints, timestamps that do
+            not increase, or a sequence with tracking noise already.
+    """
+    if not (np.isfinite(rate_hz) and MIN_RATE_HZ <= rate_hz <= MAX_RATE_HZ):
+        raise InvalidInputError(f"the frame rate must be {MIN_RATE_HZ:g}-{MAX_RATE_HZ:g} Hz, got {rate_hz}")
+    t = np.array([frame.timestamp_s for frame in sequence.frames], dtype=np.float64)
+    if len(t) < 2 or not (np.diff(t) > 0).all():
+        raise InvalidInputError(f"{sequence.name}: resampling needs at least 2 frames with increasing timestamps")
+    if sequence.truth_keypoints_m is not None:
+        raise InvalidInputError(f"{sequence.name}: resample before adding tracking noise")
+    if any(frame.glove_angles_rad is None for frame in sequence.frames):
+        raise InvalidInputError(f"{sequence.name}: resampling needs glove angles in every frame")
+    angles = np.stack([np.asarray(frame.glove_angles_rad, dtype=np.float64) for frame in sequence.frames])
+    keypoints = np.stack([_keypoints(frame) for frame in sequence.frames])
+    new_t = t[0] + np.arange(int(np.floor((t[-1] - t[0]) * rate_hz + 1e-9)) + 1) / rate_hz
+    after = np.clip(np.searchsorted(t, new_t, side="right"), 1, len(t) - 1)
+    w = np.clip((new_t - t[after - 1]) / (t[after] - t[after - 1]), 0.0, 1.0)
+    new_angles = (1.0 - w)[:, None] * angles[after - 1] + w[:, None] * angles[after]
+    new_points = (1.0 - w)[:, None, None] * keypoints[after - 1] + w[:, None, None] * keypoints[after]
+    frames = [HandFrame(float(s), a, k) for s, a, k in zip(new_t, new_angles, new_points, strict=True)]
+    return dataclasses.replace(sequence, frames=frames, truth_keypoints_m=None, frame_rate_hz=float(rate_hz))
 
 
 def with_tracking_noise(sequence: FidelitySequence, noise_m: float, *, seed: int = 0) -> FidelitySequence:
@@ -281,6 +318,7 @@ def evaluate_fidelity(
                 "frames": len(sequence.frames),
                 "skipped_frames": sequence.skipped_frames,
                 "keypoint_noise_mm": 1e3 * sequence.keypoint_noise_m,
+                "frame_rate_hz": sequence.frame_rate_hz,
                 "results": results,
             }
         )

@@ -79,14 +79,18 @@ def markdown_table(evaluation: dict[str, Any]) -> str:
 
 
 def _noise_note(sequences: list[dict[str, Any]]) -> str:
+    note = ""
+    rates = sorted({entry["frame_rate_hz"] for entry in sequences if entry.get("frame_rate_hz") is not None})
+    if rates:
+        note += f" The synthetic operators are sampled at {', '.join(f'{rate:g}' for rate in rates)} frames/s."
     noisy = sorted({entry.get("keypoint_noise_mm", 0.0) for entry in sequences} - {0.0})
-    if not noisy:
-        return ""
-    levels = ", ".join(f"{level:g}" for level in noisy)
-    return (
-        f" The methods read keypoints only, with {levels} mm of tracking noise per coordinate, as from a camera (glove "
-        "angles, where a method needs them, derived from those); the operator's gaps above are the clean hand's."
-    )
+    if noisy:
+        levels = ", ".join(f"{level:g}" for level in noisy)
+        note += (
+            f" The methods read keypoints only, with {levels} mm of tracking noise per coordinate, as from a camera "
+            "(glove angles, where a method needs them, derived from those); the operator's gaps above are the clean hand's."
+        )
+    return note
 
 
 def _clean(value: Any) -> Any:

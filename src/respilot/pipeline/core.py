@@ -177,7 +177,7 @@ class Pipeline:
                 projector, pinching, previous = self.projector, constrained, self._safe_q
                 clear = None if projector.separation is None else (lambda q: projector.keep_clear(q, pinching, previous))
                 detour = projected.separated_pairs > 0
-                q_c = self._fade.apply(q_d, q_c, self.hand.lower_rad, self.hand.upper_rad, clear, detour)
+                q_c = self._fade.apply(q_d, q_c, self.hand.lower_rad, self.hand.upper_rad, clear, detour, frame.timestamp_s)
         except Exception as error:  # any stage, any exception: hold the last safe command and say why
             q_c, status = self._safe_q, Status.HELD
             message = f"{stage}: {type(error).__name__} at frame t={frame.timestamp_s:.3f} s: {error}"

@@ -30,7 +30,8 @@ close = loosest + width / 2 (within half a finger's width of the loosest pinch),
 whole finger's width apart). Without a calibration, the same rule on the default human model's knuckles and
 a loosest pinch of :data:`DEFAULT_LOOSEST_M` (20 mm: keypoints of touching pads sit about that far apart).
 
-Smoothness (:mod:`respilot.pipeline.fade`, over ``blend_frames`` frames): an engaged finger's distance goes from
+Smoothness (:mod:`respilot.pipeline.fade`, over ``blend_s``, 40 ms, timed by the frames' timestamps so that it is
+the same at any input rate): an engaged finger's distance goes from
 the gap its robot fingertip has to d (:meth:`PinchIntent.hold_distances_m`), each frame's q_c the projection's
 answer; a release, and the end of a detour of the projection's self-collision stage, cross-fade q_c from the last
 output (:attr:`PinchIntent.fade`).
@@ -50,7 +51,7 @@ from respilot.errors import InvalidInputError, UnknownNameError
 from respilot.frames import HandFrame
 from respilot.hands.human import HumanHand
 from respilot.io.toggle_events import DEFAULT_FINGERS, ToggleEvent
-from respilot.pipeline.fade import CommandFade, DistanceRamp
+from respilot.pipeline.fade import BLEND_S, CommandFade, DistanceRamp
 
 __all__ = ["DEFAULT_LOOSEST_M", "FingerThresholds", "PinchIntent", "finger_width_m", "tip_gaps_m"]
 
@@ -107,8 +108,8 @@ class PinchIntent:
         thresholds: each finger's band (fingers without one are never engaged by intent, only by presses).
         human: the human model for frames that carry only glove angles.
         still_m_s: gap rates up to this count as still.
-        blend_frames: frames over which an engaging finger's distance ramps to d, and q_c fades after a release
-            (1: at once).
+        blend_s: how long [s] an engaging finger's distance takes to ramp to d, and q_c to fade after a release
+            (timed by the frames' timestamps).
         max_intent: the most fingers intent engages at once (presses add more); default 1, the nearest. The
             fingers that join the first are held at the grasp distance (:meth:`hold_distances_m`).
     """
@@ -116,11 +117,12 @@ class PinchIntent:
     thresholds: dict[str, FingerThresholds]
     human: HumanHand = field(default_factory=HumanHand)
     still_m_s: float = STILL_M_S
-    blend_frames: int = 4
+    blend_s: float = BLEND_S
     max_intent: int = 1
     _fingers: dict[str, _Finger] = field(init=False, repr=False)
     _order: list[str] = field(init=False, repr=False, default_factory=list)
     _active: frozenset[str] = field(init=False, repr=False, default=frozenset())
+    _time_s: float = field(init=False, repr=False, default=float("nan"))
     fade: CommandFade = field(init=False, repr=False)
     """The cross-fade of q_c after a release or the end of a detour (the pipeline applies it after the projection)."""
     _ramp: DistanceRamp = field(init=False, repr=False)
@@ -131,12 +133,12 @@ class PinchIntent:
             raise UnknownNameError("pinch finger", unknown[0], tuple(TIPS))
         if not (np.isfinite(self.still_m_s) and self.still_m_s >= 0):
             raise InvalidInputError(f"still_m_s must be a non-negative speed, got {self.still_m_s}")
-        if self.blend_frames < 1:
-            raise InvalidInputError(f"blend_frames must be at least 1, got {self.blend_frames}")
+        if not (np.isfinite(self.blend_s) and self.blend_s > 0):
+            raise InvalidInputError(f"blend_s must be a positive duration [s], got {self.blend_s}")
         if self.max_intent < 1:
             raise InvalidInputError(f"max_intent must be at least 1, got {self.max_intent}")
-        self.fade = CommandFade(self.blend_frames)
-        self._ramp = DistanceRamp(self.blend_frames)
+        self.fade = CommandFade(self.blend_s)
+        self._ramp = DistanceRamp(self.blend_s)
         self.reset()
 
     # ---------------------------------------------------------------------------------- building
@@ -177,6 +179,7 @@ class PinchIntent:
         self._fingers = {f: _Finger() for f in TIPS}
         self._active = frozenset()
         self._order = []
+        self._time_s = float("nan")
         self.fade.reset()
         self._ramp.reset()
 
@@ -199,9 +202,10 @@ class PinchIntent:
         :attr:`~respilot.constraints.ConstraintProjector.grasp_distances_m`, where the fingertip sphere touches the
         thumb's: they close round the thumb beside it, touching, as fingertips round an object between them do; d
         when not given). A newly engaged finger starts at ``gap_m(finger)`` (its robot fingertip's distance from the
-        thumb tip in the last command) and gets there over ``blend_frames`` frames (:class:`DistanceRamp`)."""
+        thumb tip in the last command) and gets there over ``blend_s`` (:class:`DistanceRamp`, timed by the last
+        :meth:`update`'s frame)."""
         targets = {f: (d_m if k == 0 else grasp_m.get(f, d_m)) for k, f in enumerate(self._order)}
-        return self._ramp.distances_m(targets, gap_m)
+        return self._ramp.distances_m(targets, gap_m, self._time_s)
 
     def gaps_m(self) -> dict[str, float]:
         """Each finger's thumb-to-fingertip distance in the last frame [m] (fingers not measured yet left out)."""
@@ -210,6 +214,7 @@ class PinchIntent:
     def update(self, frame: HandFrame, events: Iterable[ToggleEvent] = ()) -> tuple[frozenset[str], str]:
         """R_c after ``frame`` and this frame's explicit ``events``, and the reason (``index: intent 12 mm``, ...)."""
         gaps, shape = self._measure(frame)
+        self._time_s = float(frame.timestamp_s)
         for event in events:
             finger = self._fingers.get(event.finger)
             if finger is None:
