@@ -1,6 +1,8 @@
 from __future__ import annotations
 
+import argparse
 import os
+from collections.abc import Callable, Sequence
 
 # One BLAS thread before numpy loads, as respilot itself arranges for its users (see respilot/__init__.py).
 for _variable in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
@@ -36,3 +38,18 @@ def random_rotation(rng: np.random.Generator) -> np.ndarray:
     if np.linalg.det(q) < 0:
         q[:, 0] *= -1
     return q
+
+
+@pytest.fixture
+def fidelity_cli() -> Callable[[Sequence[str]], int]:
+    """``respilot evaluate fidelity ARGS`` parsed and run in this process (its exit code; errors raise)."""
+    from respilot.cli.evaluate_fidelity import register_fidelity
+
+    parser = argparse.ArgumentParser()
+    register_fidelity(parser.add_subparsers())
+
+    def run(argv: Sequence[str]) -> int:
+        args = parser.parse_args(["fidelity", *argv])
+        return int(args.run(args))
+
+    return run

@@ -3,9 +3,9 @@
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -15,7 +15,6 @@ from respilot.calibration.fit import calibrate
 from respilot.calibration.model import Calibration
 from respilot.calibration.operator import SyntheticOperator
 from respilot.calibration.poses import load_pose_library
-from respilot.cli.evaluate_fidelity import register_fidelity
 from respilot.errors import ConfigError, InvalidInputError
 from respilot.evaluation.fidelity import evaluate_fidelity, operator_sequence, with_tracking_noise
 from respilot.evaluation.operators import paper_operators
@@ -128,17 +127,13 @@ def test_a_sweep_with_tracking_noise_is_scored_on_the_clean_hand(allegro: RobotH
             with_tracking_noise(sequence, bad)
 
 
-def test_the_cli_takes_the_tracking_noise(tmp_path: Path) -> None:
-    parser = argparse.ArgumentParser()
-    register_fidelity(parser.add_subparsers())
+def test_the_cli_takes_the_tracking_noise(tmp_path: Path, fidelity_cli: Callable[[list[str]], int]) -> None:
     out = tmp_path / "noisy"
-    args = parser.parse_args(["fidelity", "--operators", "1", "--passes", "1", "--methods", "hkvm", "--keypoint-noise-mm",
-                              "2", "--out", str(out)])  # fmt: skip
-    assert args.run(args) == 0
+    argv = ["--operators", "1", "--passes", "1", "--methods", "hkvm", "--keypoint-noise-mm", "2", "--out", str(out)]
+    assert fidelity_cli(argv) == 0
     payload = json.loads((out / "fidelity.json").read_text())
     assert payload["sequences"][0]["keypoint_noise_mm"] == pytest.approx(2.0)
     assert "with 2 mm of tracking noise" in (out / "fidelity.md").read_text()
     for bad in ("-1", "60", "nan"):
-        args = parser.parse_args(["fidelity", "--operators", "1", "--keypoint-noise-mm", bad, "--out", str(out)])
         with pytest.raises(ConfigError, match="--keypoint-noise-mm"):
-            args.run(args)
+            fidelity_cli(["--operators", "1", "--keypoint-noise-mm", bad, "--out", str(out)])

@@ -3,15 +3,14 @@
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import json
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from respilot.cli.evaluate_fidelity import register_fidelity
 from respilot.errors import ConfigError, InvalidInputError
 from respilot.evaluation.fidelity import FidelitySequence, operator_sequence, with_frame_rate, with_tracking_noise
 from respilot.evaluation.operators import paper_operators
@@ -54,13 +53,10 @@ def test_bad_resampling_is_refused(sweep: FidelitySequence) -> None:
         with_frame_rate(dataclasses.replace(sweep, frames=keypoints_only), 30.0)
 
 
-def test_the_cli_takes_the_frame_rate(tmp_path: Path, allegro: RobotHand) -> None:
-    parser = argparse.ArgumentParser()
-    register_fidelity(parser.add_subparsers())
+def test_the_cli_takes_the_frame_rate(tmp_path: Path, allegro: RobotHand, fidelity_cli: Callable[[list[str]], int]) -> None:
     out = tmp_path / "camera"
-    args = parser.parse_args(["fidelity", "--operators", "1", "--passes", "1", "--methods", "hkvm", "--frame-rate-hz",
-                              "30", "--out", str(out)])  # fmt: skip
-    assert args.run(args) == 0
+    argv = ["--operators", "1", "--passes", "1", "--methods", "hkvm", "--frame-rate-hz", "30", "--out", str(out)]
+    assert fidelity_cli(argv) == 0
     payload = json.loads((out / "fidelity.json").read_text())
     entry = payload["sequences"][0]
     full = operator_sequence(paper_operators()[0], allegro, passes=1, calibrate=False)
@@ -68,6 +64,5 @@ def test_the_cli_takes_the_frame_rate(tmp_path: Path, allegro: RobotHand) -> Non
     assert 0.29 < entry["frames"] / len(full.frames) < 0.31
     assert "sampled at 30 frames/s" in (out / "fidelity.md").read_text()
     for bad in ("5", "5000", "nan"):
-        args = parser.parse_args(["fidelity", "--operators", "1", "--frame-rate-hz", bad, "--out", str(out)])
         with pytest.raises(ConfigError, match="--frame-rate-hz"):
-            args.run(args)
+            fidelity_cli(["--operators", "1", "--frame-rate-hz", bad, "--out", str(out)])
