@@ -1,4 +1,5 @@
-"""P-to-Q in simulation: the screwdriver at rest on the palm, the detector on hand-made traces, the Res-GP run's score."""
+"""P-to-Q in simulation: the screwdriver at rest on the palm, the detector on hand-made traces, the Res-GP runs' scores
+with the pedals and with pinch intent in their place."""
 
 from __future__ import annotations
 
@@ -28,8 +29,10 @@ from respilot.sim.tasks.screwdriver import (
 RATE_HZ = 300.0
 MEASURED_RESGP_SCORE = 1.0
 """What the scripted Res-GP run scores (see docs/simulation.md)."""
-MEASURED_RESGP_TIME_S = 14.21
+MEASURED_RESGP_TIME_S = 14.33
 """When its quadpod was first held upright and off the palm to the end [s]."""
+MEASURED_INTENT_TIME_S = 14.42
+"""The same for ``resgp_intent`` (pinch intent in place of the pedals; it also scores 1) [s]."""
 
 
 def make_trace(
@@ -147,6 +150,11 @@ def resgp_run(allegro: RobotHand, calibration: Calibration) -> TaskRun:
     return run_task(get_task("p_to_q"), task_pipeline("resgp", allegro, calibration), method="resgp")
 
 
+@pytest.fixture(scope="module")
+def intent_run(allegro: RobotHand, calibration: Calibration) -> TaskRun:
+    return run_task(get_task("p_to_q"), task_pipeline("resgp_intent", allegro, calibration), method="resgp_intent")
+
+
 def test_scripted_resgp_run_scores_as_measured(resgp_run: TaskRun) -> None:
     assert TASK.script().fingers_used() == ("index", "middle", "ring")  # the operator uses the constraints
     assert resgp_run.trace.error == ""
@@ -161,26 +169,36 @@ def test_scripted_resgp_run_scores_as_measured(resgp_run: TaskRun) -> None:
     assert state["clearance_m"][-1] > 0.01  # lifted well clear of the palm, not just past the 2 mm tolerance
 
 
-def test_the_pedal_quadpod_is_commanded_through_crossed_fingers(allegro: RobotHand, resgp_run: TaskRun) -> None:
-    """Why P-to-Q drops with pinch intent (docs/simulation.md): at the end of the pedal run the command drives the
-    index into the middle finger and the middle into the ring, by far more than the self-collision stage of
-    ``resgp_intent`` lets through, while in the physics the handle keeps the fingers apart."""
+def test_pinch_intent_holds_the_quadpod_without_crossing_fingers(
+    allegro: RobotHand, resgp_run: TaskRun, intent_run: TaskRun
+) -> None:
+    """With pinch intent in place of the pedals the quadpod scores 1 too (docs/simulation.md): the ring engages from
+    the operator's pinch, the middle and index press by the operator's own fingers, and q_c never puts a link of one
+    finger into another's, where the pedal run's three constraints drive the index into the middle and the middle
+    into the ring (the handle keeps them apart in the physics)."""
+    assert intent_run.trace.error == ""
+    held = {f for f, on in zip(intent_run.trace.fingers, intent_run.trace.constrained[-1], strict=True) if on}
+    assert held == {"ring"}  # the thumb-ring pinch, engaged from the operator's hand; middle and index by position
+    assert intent_run.score.score == 1.0, intent_run.score.reason
+    assert intent_run.score.time_s == pytest.approx(MEASURED_INTENT_TIME_S, abs=0.01)
+    state = quadpod_state(intent_run.trace)
+    assert state["quadpod"][-1] and not state["palm_supports"][-1] and state["clearance_m"][-1] > 0.01
     model = SelfCollisionModel(allegro)
-    trace = resgp_run.trace
-    constrained = [f for f, on in zip(trace.fingers, trace.constrained[-1], strict=True) if on]
+    trace = intent_run.trace
+    for k in range(0, len(trace.t), 30):  # every 0.1 s of the run
+        pinching = [f for f, on in zip(trace.fingers, trace.constrained[k], strict=True) if on]
+        assert model.contacts(trace.q_c[k], pinching=pinching) == [], f"t = {trace.t[k]:.2f} s"
+
+    pedal = resgp_run.trace
+    constrained = [f for f, on in zip(pedal.fingers, pedal.constrained[-1], strict=True) if on]
     assert set(constrained) == {"index", "middle", "ring"}
-
-    def deepest_m(q: np.ndarray) -> dict[frozenset[str], float]:
-        depths: dict[frozenset[str], float] = {}
-        for contact in model.contacts(q, pinching=constrained):
-            pair = frozenset(contact.groups)
-            depths[pair] = max(depths.get(pair, 0.0), contact.depth_m)
-        return depths
-
-    commanded = deepest_m(trace.q_c[-1])
-    assert commanded[frozenset({"index", "middle"})] > 0.015  # measured 20 mm
-    assert commanded[frozenset({"middle", "ring"})] > 0.010  # measured 17 mm
-    assert max(deepest_m(trace.q_sim[-1]).values(), default=0.0) < 0.002  # the links only meet
+    depths: dict[frozenset[str], float] = {}
+    for contact in model.contacts(pedal.q_c[-1], pinching=constrained):
+        pair = frozenset(contact.groups)
+        depths[pair] = max(depths.get(pair, 0.0), contact.depth_m)
+    assert depths[frozenset({"index", "middle"})] > 0.005  # measured 8.9 mm
+    assert depths[frozenset({"middle", "ring"})] > 0.005  # measured 7.6 mm
+    assert model.contacts(pedal.q_sim[-1], pinching=constrained) == []  # in the physics the links do not meet
 
 
 @pytest.mark.parametrize("offset_m", [(0.003, 0.0), (0.0, -0.003)])

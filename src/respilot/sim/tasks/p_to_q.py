@@ -38,37 +38,39 @@ Detector (:meth:`PToQTask.score`), from the screwdriver's pose and the fingertip
   left the hand (centre of mass below the palm face) or no quadpod holds it at the end.
 
 Script (:meth:`PToQTask.script`). Made by trial with Res-GP, watching rendered frames, the screwdriver's
-pose and the four tips' gaps, as an operator practises. At palm level the Allegro's tips cannot pick the
-handle up (they reach it only above its widest point and press it down), and with Res-GP the thumb tip
-reaches no further toward the wrist than about x = 1-1.5 cm at the height of a standing handle, so it cannot
-get behind it; pressing the finger pedals while the fingers stand straight up folds their tips over its top
-and throws it off the hand. What works, in five moves (17 s):
+pose and the four tips' gaps, as an operator practises, and practised again with pinch intent in place of the
+pedals. At palm level the Allegro's tips cannot pick the handle up (they reach it only above its widest point and
+press it down), and with Res-GP the thumb tip reaches no further toward the wrist than about x = 1-1.5 cm at the
+height of a standing handle, so it cannot get behind it; pressing the finger pedals while the fingers stand straight
+up folds their tips over its top and throws it off the hand. What works, in six moves (17.5 s):
 
 1. fingers straight up (``table_top``, 1-4 s): the fingers, a lever under the screwdriver, stand it on
    its butt against them;
 2. ring curled to the handle's ring side (2 s: ``table_top`` with the ring at spread 15, flexion 40, 70,
    35 deg), then the thumb to its thumb side at about 6 cm above the palm (1.5 s), pinching it against
    the ring; the ring pedal at 9 s squeezes the pinch (the ring tip pulled toward the thumb);
-3. the thumb raised (2 s, thumb flexion 35 deg, its interphalangeal joint opened to 10 deg): with the
-   ring constraint on, the pinch carries the screwdriver about 2 cm up off the palm;
-4. the middle pedal at 12 s: the raised middle finger's tip closes on the top of the handle;
-5. the index curled onto the handle's butt end from the thumb side (1.5 s: index flexion 50, 80, 50 deg),
-   propping the butt, and its pedal at 14 s: pulled toward the thumb, its tip slides up to the middle of
-   the handle and squeezes it there.
+3. the thumb raised (2 s, thumb flexion 35 deg, its interphalangeal joint opened to 10 deg): with the ring
+   constraint on, the pinch carries the screwdriver about 2 cm up off the palm;
+4. the middle curled at its last two joints (50, 90 deg) and leaned back off the handle's top (0.5 s, knuckle
+   40 deg), then swung onto the handle's palm-side face at the height of the pinch (1 s, knuckle 58 deg). Pushing
+   there it adds no turn about the thumb-ring pinch, which is a hinge with the centre of mass almost on it;
+   closing the middle straight onto the handle meets it higher up, where the handle leans on the finger, and
+   tips it over;
+5. the index curled round (1.5 s: spread -15 deg, toward the middle, and flexion 45, 40, 90 deg) to the handle
+   between the thumb and the middle; the index pedal at 14 s and the middle pedal at 15 s squeeze both toward
+   the thumb;
+6. the quadpod held (2 s).
 
-Res-GP scores 1 with this script at 14.24 s (25 deg from upright, the butt 21 mm above the palm; in MuJoCo
-the four fingertips are the only parts of the hand touching it, ring 8.1 N, thumb 3.4 N, middle 2.3 N,
-index 1.7 N; see ``docs/simulation.md`` for every method). The result does not hang on where exactly
-the screwdriver was put down: moved by up to 3 mm along or across the finger (a 3 x 3 grid) it scores 1 at
-14.24 s; 6 mm along the finger toward the wrist and 6 mm toward the ring side still score 1, 6 mm toward
-the fingertips 0.5 (tilted 30 deg) and 6 mm toward the thumb side 0. The script was not adjusted for any
-baseline.
+With pinch intent (``resgp_intent``) no pedal is pressed: the ring engages as the thumb arrives (7.5 s) and the
+middle and index press by the operator's own fingers, and no finger is commanded into another (the self-collision
+stage of ``resgp_intent`` keeps q_c's links apart). Res-GP scores 1 at 14.33 s with the pedals (19 deg from
+upright; in MuJoCo the four tips press with ring 4.8, thumb 2.0, middle 1.8, index 0.8 N, the least over the last
+second) and ``resgp_intent`` 1 at 14.42 s (25 deg; thumb 3.3, ring 2.1, index 0.95, middle 0.5 N); see
+``docs/simulation.md`` for every method and the start positions. The script was not adjusted for any baseline.
 
-The quadpod is commanded through crossed fingers: at the end of the Res-GP run q_c drives the index 20 mm into
-the middle finger and the middle 17 mm into the ring (each constraint pulls its tip toward the same thumb point,
-and the handle stops the tips); in the physics the links only meet. That is why ``resgp_intent``, whose
-self-collision stage keeps q_c's links apart, does not close it (``docs/simulation.md``, "Pinch intent in place of
-pedals").
+The pedal run's command still crosses the fingers (q_c drives the index about 9 mm into the middle and the middle
+about 8 mm into the ring: the three constraints pull their tips toward one thumb point and the handle stops them);
+the intent run's q_c has no link of one finger in another's.
 """
 
 from __future__ import annotations
@@ -210,8 +212,11 @@ class PToQTask(Task):
         thumb_on = pose("table_top", **ring, thumb_cmc_spread=-7.0, thumb_cmc_flex=22.0, thumb_mcp_flex=42.0, thumb_ip_flex=31.0)
         thumb = {"thumb_cmc_spread": -5.0, "thumb_cmc_flex": 35.0, "thumb_mcp_flex": 45.0, "thumb_ip_flex": 10.0}
         lifted = pose("table_top", **ring, **thumb)
-        index = {"index_mcp_spread": 0.0, "index_mcp_flex": 50.0, "index_pip_flex": 80.0, "index_dip_flex": 50.0}
-        closed = pose("table_top", **ring, **thumb, **index)
+        middle = {"middle_mcp_spread": 4.0, "middle_pip_flex": 50.0, "middle_dip_flex": 90.0}
+        middle_back = pose("table_top", **ring, **thumb, **middle, middle_mcp_flex=40.0)
+        middle_on = pose("table_top", **ring, **thumb, **middle, middle_mcp_flex=58.0)
+        index = {"index_mcp_spread": -15.0, "index_mcp_flex": 45.0, "index_pip_flex": 40.0, "index_dip_flex": 90.0}
+        closed = pose("table_top", **ring, **thumb, **middle, middle_mcp_flex=58.0, **index)
         return OperatorScript.build(
             [
                 (0.0, flat, "open"),
@@ -223,13 +228,14 @@ class PToQTask(Task):
                 (0.5, thumb_on, "hold"),
                 (1.0, thumb_on, "ring pedal: the pinch squeezes"),
                 (2.0, lifted, "thumb raised: the pinch lifts the screwdriver off the palm"),
-                (1.0, lifted, "middle pedal: the middle tip closes on the top of the handle"),
-                (1.5, closed, "index curled onto the handle's butt end"),
-                (2.0, closed, "index pedal: its tip slides up the handle, squeezed toward the thumb; hold the quadpod"),
+                (0.5, middle_back, "middle curled at its last joints, leaned back off the handle's top"),
+                (1.0, middle_on, "middle onto the handle's palm-side face, at the pinch's height"),
+                (1.5, closed, "index curled round to the handle between thumb and middle"),
+                (2.0, closed, "index and middle pedals: hold the quadpod"),
             ],
-            [(9.0, "ring"), (12.0, "middle"), (14.0, "index")],
+            [(9.0, "ring"), (14.0, "index"), (15.0, "middle")],
             notes="The raised fingers stand the screwdriver up; a thumb-ring pinch (ring constraint) lifts it off the "
-            "palm; the middle constraint and the curled index complete the quadpod.",
+            "palm; the middle on its palm side and the index between thumb and middle complete the quadpod.",
         )
 
     def score(self, trace: TaskTrace) -> TaskScore:
