@@ -107,7 +107,9 @@ def test_detector_success_half_and_failures() -> None:
     assert one_sided.score == 0.5 and "not held by a two-sided pinch" in one_sided.reason
 
     left = TASK.score(make_trace(np.tile(REST, (600, 1)), None, REST + [0.0, 0.0, TOUCH_M]))
-    assert left.score == 0.0 and left.time_s is None
+    assert left.score == 0.0 and left.time_s is None and "not picked up" in left.reason
+    fell = TASK.score(make_trace(path(OVERHANG, OVERHANG - [0.05, 0.0, 0.5], 1.0), None, None))  # off the edge, down
+    assert fell.score == 0.0 and fell.reason == "dropped: it fell off the table (500 mm below its top at the end)"
 
     same_side = TASK.score(make_trace(flat, flat_above, flat_above + [0.02, 0.0, 0.0]))  # both tips on top: no pinch
     assert same_side.score == 0.0

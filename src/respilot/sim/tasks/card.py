@@ -33,7 +33,8 @@ window = the last :data:`FINAL_WINDOW_S` of the run.
 - 0.5: over the final window pinched but touching the table (not lifted off), or clear of the table and still but
   not held by a two-sided pinch (held by one fingertip or resting on the links); time = the first tick of the
   window's state.
-- 0: otherwise (left on the table, or dropped).
+- 0: otherwise (left on the table, or dropped; "dropped" when at the end it is below the table's bottom face: it
+  fell off the edge, and the scene has no floor).
 
 Script (authored against Res-GP, watching rendered frames, the fingertips and the card's pose; the shapes are
 :data:`SCRIPT_POSES_DEG`): the thumb parks under the table's edge; the middle fingertip comes down on the card and
@@ -363,6 +364,9 @@ class CardTask(Task):
             start = 0 if ok.all() else int(len(ok) - np.argmin(ok[::-1]))
             return float(t[min(start, len(t) - 1)])
 
+        below_m = TABLE_TOP_Z_M - float(pose_t[-1, 2])
+        if below_m > 2.0 * TABLE_HALF_SIZE_M[2]:  # under the table's bottom face: it fell off (the scene has no floor)
+            return TaskScore(0.0, None, f"dropped: it fell off the table ({1000 * below_m:.0f} mm below its top at the end)")
         if bool((pinch & clear)[final].all()) and still:
             return TaskScore(1.0, since(pinch & clear), f"pinched and lifted off, {gap_mm:.0f} mm clear of the table")
         if bool(pinch[final].all()) and bool(touching[final].any()):
