@@ -29,9 +29,9 @@ from respilot.sim.tasks.screwdriver import (
 RATE_HZ = 300.0
 MEASURED_RESGP_SCORE = 1.0
 """What the scripted Res-GP run scores (see docs/simulation.md)."""
-MEASURED_RESGP_TIME_S = 14.33
+MEASURED_RESGP_TIME_S = 14.52
 """When its quadpod was first held upright and off the palm to the end [s]."""
-MEASURED_INTENT_TIME_S = 14.42
+MEASURED_INTENT_TIME_S = 14.37
 """The same for ``resgp_intent`` (pinch intent in place of the pedals; it also scores 1) [s]."""
 
 
@@ -197,7 +197,7 @@ def test_pinch_intent_holds_the_quadpod_without_crossing_fingers(
         pair = frozenset(contact.groups)
         depths[pair] = max(depths.get(pair, 0.0), contact.depth_m)
     assert depths[frozenset({"index", "middle"})] > 0.005  # measured 8.9 mm
-    assert depths[frozenset({"middle", "ring"})] > 0.005  # measured 7.6 mm
+    assert depths[frozenset({"middle", "ring"})] > 0.005  # measured 7.5 mm
     assert model.contacts(pedal.q_sim[-1], pinching=constrained) == []  # in the physics the links do not meet
 
 

@@ -46,30 +46,30 @@ up folds their tips over its top and throws it off the hand. What works, in six 
 
 1. fingers straight up (``table_top``, 1-4 s): the fingers, a lever under the screwdriver, stand it on
    its butt against them;
-2. ring curled to the handle's ring side (2 s: ``table_top`` with the ring at spread 15, flexion 40, 70,
+2. ring curled to the handle's ring side (2 s: ``table_top`` with the ring at spread 15, flexion 40, 75,
    35 deg), then the thumb to its thumb side at about 6 cm above the palm (1.5 s), pinching it against
    the ring; the ring pedal at 9 s squeezes the pinch (the ring tip pulled toward the thumb);
 3. the thumb raised (2 s, thumb flexion 35 deg, its interphalangeal joint opened to 10 deg): with the ring
    constraint on, the pinch carries the screwdriver about 2 cm up off the palm;
-4. the middle curled at its last two joints (50, 90 deg) and leaned back off the handle's top (0.5 s, knuckle
-   40 deg), then swung onto the handle's palm-side face at the height of the pinch (1 s, knuckle 58 deg). Pushing
-   there it adds no turn about the thumb-ring pinch, which is a hinge with the centre of mass almost on it;
-   closing the middle straight onto the handle meets it higher up, where the handle leans on the finger, and
-   tips it over;
+4. the middle curled at its last two joints (50, 90 deg) and leaned back off the handle's top (0.5 s, knuckle 40
+   deg; the ring eases its middle joint to 70 deg), then swung onto the handle's palm-side face at the height of
+   the pinch (1 s, knuckle 56 deg). Pushing there it adds no turn about the thumb-ring pinch, which is a hinge
+   with the centre of mass almost on it; closing the middle straight onto the handle meets it higher up, where
+   the handle leans on the finger, and tips it over;
 5. the index curled round (1.5 s: spread -15 deg, toward the middle, and flexion 45, 40, 90 deg) to the handle
-   between the thumb and the middle; the index pedal at 14 s and the middle pedal at 15 s squeeze both toward
-   the thumb;
+   between the thumb and the middle, the thumb's base opening to 32 deg; the index pedal at 14 s and the middle
+   pedal at 15 s squeeze both toward the thumb;
 6. the quadpod held (2 s).
 
 With pinch intent (``resgp_intent``) no pedal is pressed: the ring engages as the thumb arrives (7.5 s) and the
 middle and index press by the operator's own fingers, and no finger is commanded into another (the self-collision
-stage of ``resgp_intent`` keeps q_c's links apart). Res-GP scores 1 at 14.33 s with the pedals (19 deg from
-upright; in MuJoCo the four tips press with ring 4.8, thumb 2.0, middle 1.8, index 0.8 N, the least over the last
-second) and ``resgp_intent`` 1 at 14.42 s (25 deg; thumb 3.3, ring 2.1, index 0.95, middle 0.5 N); see
+stage of ``resgp_intent`` keeps q_c's links apart). Res-GP scores 1 at 14.52 s with the pedals (22 deg from
+upright; in MuJoCo the four tips press with ring 4.5, middle 1.8, thumb 1.5, index 1.3 N, the least over the last
+second) and ``resgp_intent`` 1 at 14.37 s (24 deg; thumb 3.4, ring 2.1, index 1.0, middle 0.45 N); see
 ``docs/simulation.md`` for every method and the start positions. The script was not adjusted for any baseline.
 
 The pedal run's command still crosses the fingers (q_c drives the index about 9 mm into the middle and the middle
-about 8 mm into the ring: the three constraints pull their tips toward one thumb point and the handle stops them);
+about 7.5 mm into the ring: the three constraints pull their tips toward one thumb point and the handle stops them);
 the intent run's q_c has no link of one finger in another's.
 """
 
@@ -207,16 +207,17 @@ class PToQTask(Task):
     def script(self) -> OperatorScript:
         flat = pose("flat")
         up = pose("table_top")
-        ring = {"ring_mcp_spread": 15.0, "ring_mcp_flex": 40.0, "ring_pip_flex": 70.0, "ring_dip_flex": 35.0}
+        ring = {"ring_mcp_spread": 15.0, "ring_mcp_flex": 40.0, "ring_pip_flex": 75.0, "ring_dip_flex": 35.0}
         ring_on = pose("table_top", **ring)
         thumb_on = pose("table_top", **ring, thumb_cmc_spread=-7.0, thumb_cmc_flex=22.0, thumb_mcp_flex=42.0, thumb_ip_flex=31.0)
         thumb = {"thumb_cmc_spread": -5.0, "thumb_cmc_flex": 35.0, "thumb_mcp_flex": 45.0, "thumb_ip_flex": 10.0}
         lifted = pose("table_top", **ring, **thumb)
+        eased = {**ring, "ring_pip_flex": 70.0}
         middle = {"middle_mcp_spread": 4.0, "middle_pip_flex": 50.0, "middle_dip_flex": 90.0}
-        middle_back = pose("table_top", **ring, **thumb, **middle, middle_mcp_flex=40.0)
-        middle_on = pose("table_top", **ring, **thumb, **middle, middle_mcp_flex=58.0)
+        middle_back = pose("table_top", **eased, **thumb, **middle, middle_mcp_flex=40.0)
+        middle_on = pose("table_top", **eased, **thumb, **middle, middle_mcp_flex=56.0)
         index = {"index_mcp_spread": -15.0, "index_mcp_flex": 45.0, "index_pip_flex": 40.0, "index_dip_flex": 90.0}
-        closed = pose("table_top", **ring, **thumb, **middle, middle_mcp_flex=58.0, **index)
+        closed = pose("table_top", **eased, **{**thumb, "thumb_cmc_flex": 32.0}, **middle, middle_mcp_flex=56.0, **index)
         return OperatorScript.build(
             [
                 (0.0, flat, "open"),
@@ -228,7 +229,7 @@ class PToQTask(Task):
                 (0.5, thumb_on, "hold"),
                 (1.0, thumb_on, "ring pedal: the pinch squeezes"),
                 (2.0, lifted, "thumb raised: the pinch lifts the screwdriver off the palm"),
-                (0.5, middle_back, "middle curled at its last joints, leaned back off the handle's top"),
+                (0.5, middle_back, "middle curled at its last joints, leaned back off the handle's top; ring eased"),
                 (1.0, middle_on, "middle onto the handle's palm-side face, at the pinch's height"),
                 (1.5, closed, "index curled round to the handle between thumb and middle"),
                 (2.0, closed, "index and middle pedals: hold the quadpod"),
