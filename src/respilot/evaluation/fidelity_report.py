@@ -65,7 +65,7 @@ def markdown_table(evaluation: dict[str, Any]) -> str:
     lines += [
         "",
         f"Sequences: {names}; {first['frames']} frames, {first['pinch_frames']} pinch frames (thumb to index, middle or "
-        f"ring tip < {1e3 * PINCH_M:.0f} mm) in {first['pinches']} pinches.{_noise_note(evaluation['sequences'])}",
+        f"ring tip < {1e3 * PINCH_M:.0f} mm) in {first['pinches']} pinches.{_input_note(evaluation['sequences'])}",
         "",
         "| method | " + " | ".join(f"contact ({finger})" for finger in PINCH_FINGERS) + " | most frequent colliding pair |",
         "|" + "---|" * (len(PINCH_FINGERS) + 2),
@@ -78,7 +78,8 @@ def markdown_table(evaluation: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def _noise_note(sequences: list[dict[str, Any]]) -> str:
+def _input_note(sequences: list[dict[str, Any]]) -> str:
+    """What the synthetic operators' frames were turned into (resampled, tracking noise), for the report."""
     note = ""
     rates = sorted({entry["frame_rate_hz"] for entry in sequences if entry.get("frame_rate_hz") is not None})
     if rates:

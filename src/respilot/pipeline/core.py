@@ -166,7 +166,7 @@ class Pipeline:
             distances = None
             if self.intent is not None:
                 distances = self.intent.hold_distances_m(
-                    self.projector.config.distance_m, self.projector.grasp_distances_m, self._robot_gap_m
+                    self.projector.config.distance_m, self.projector.grasp_distances_m, self._robot_gap_m, frame.timestamp_s
                 )
             projected = self.projector.project(q_d, constrained, distances)
             residual_m = projected.residual_m

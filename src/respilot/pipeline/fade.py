@@ -71,11 +71,6 @@ class CommandFade:
         self._clock = _BlendClock(blend_s, "a fade")
         self.reset()
 
-    @property
-    def blend_s(self) -> float:
-        """How long a fade lasts [s]."""
-        return self._clock.blend_s
-
     def reset(self) -> None:
         """No fade in progress and no last output (the next frame passes through)."""
         self._last_offset: NDArray[np.float64] | None = None
@@ -146,11 +141,6 @@ class DistanceRamp:
     def __init__(self, blend_s: float = BLEND_S) -> None:
         self._clock = _BlendClock(blend_s, "a ramp")
         self._ramps: dict[str, tuple[float, float, float]] = {}  # finger -> (from, to, share of the way done)
-
-    @property
-    def blend_s(self) -> float:
-        """How long a ramp lasts [s]."""
-        return self._clock.blend_s
 
     def reset(self) -> None:
         self._ramps = {}

@@ -122,7 +122,6 @@ class PinchIntent:
     _fingers: dict[str, _Finger] = field(init=False, repr=False)
     _order: list[str] = field(init=False, repr=False, default_factory=list)
     _active: frozenset[str] = field(init=False, repr=False, default=frozenset())
-    _time_s: float = field(init=False, repr=False, default=float("nan"))
     fade: CommandFade = field(init=False, repr=False)
     """The cross-fade of q_c after a release or the end of a detour (the pipeline applies it after the projection)."""
     _ramp: DistanceRamp = field(init=False, repr=False)
@@ -133,8 +132,6 @@ class PinchIntent:
             raise UnknownNameError("pinch finger", unknown[0], tuple(TIPS))
         if not (np.isfinite(self.still_m_s) and self.still_m_s >= 0):
             raise InvalidInputError(f"still_m_s must be a non-negative speed, got {self.still_m_s}")
-        if not (np.isfinite(self.blend_s) and self.blend_s > 0):
-            raise InvalidInputError(f"blend_s must be a positive duration [s], got {self.blend_s}")
         if self.max_intent < 1:
             raise InvalidInputError(f"max_intent must be at least 1, got {self.max_intent}")
         self.fade = CommandFade(self.blend_s)
@@ -179,7 +176,6 @@ class PinchIntent:
         self._fingers = {f: _Finger() for f in TIPS}
         self._active = frozenset()
         self._order = []
-        self._time_s = float("nan")
         self.fade.reset()
         self._ramp.reset()
 
@@ -196,16 +192,18 @@ class PinchIntent:
         """R_c in the order its fingers were engaged (the first is the pinch the others joined)."""
         return tuple(self._order)
 
-    def hold_distances_m(self, d_m: float, grasp_m: Mapping[str, float], gap_m: Callable[[str], float]) -> dict[str, float]:
+    def hold_distances_m(
+        self, d_m: float, grasp_m: Mapping[str, float], gap_m: Callable[[str], float], t_s: float = float("nan")
+    ) -> dict[str, float]:
         """This frame's distance [m] to hold each finger of R_c at. The first engaged finger pinches at ``d_m``;
         fingers that join it are held at their ``grasp_m`` distance (the projection's
         :attr:`~respilot.constraints.ConstraintProjector.grasp_distances_m`, where the fingertip sphere touches the
         thumb's: they close round the thumb beside it, touching, as fingertips round an object between them do; d
         when not given). A newly engaged finger starts at ``gap_m(finger)`` (its robot fingertip's distance from the
-        thumb tip in the last command) and gets there over ``blend_s`` (:class:`DistanceRamp`, timed by the last
-        :meth:`update`'s frame)."""
+        thumb tip in the last command) and gets there over ``blend_s`` (:class:`DistanceRamp`, timed by ``t_s``,
+        the frame's timestamp [s]; not finite: one nominal frame)."""
         targets = {f: (d_m if k == 0 else grasp_m.get(f, d_m)) for k, f in enumerate(self._order)}
-        return self._ramp.distances_m(targets, gap_m, self._time_s)
+        return self._ramp.distances_m(targets, gap_m, t_s)
 
     def gaps_m(self) -> dict[str, float]:
         """Each finger's thumb-to-fingertip distance in the last frame [m] (fingers not measured yet left out)."""
@@ -214,7 +212,6 @@ class PinchIntent:
     def update(self, frame: HandFrame, events: Iterable[ToggleEvent] = ()) -> tuple[frozenset[str], str]:
         """R_c after ``frame`` and this frame's explicit ``events``, and the reason (``index: intent 12 mm``, ...)."""
         gaps, shape = self._measure(frame)
-        self._time_s = float(frame.timestamp_s)
         for event in events:
             finger = self._fingers.get(event.finger)
             if finger is None:
